@@ -1,0 +1,68 @@
+"""``fp-emulator``: serve emulated autopilots, or run a whole mission.
+
+Exit codes: 0 success, 1 the mission ran but failed its criterion, 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+class UsageError(ValueError):
+    """Bad input to the emulator; printed as one line, exit code 2."""
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="fp-emulator", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    serve = sub.add_parser("serve", help="serve N emulated autopilots over MAVLink")
+    serve.add_argument("--vehicles", type=int, default=1)
+    serve.add_argument("--flavor", choices=["px4", "ardupilot"], default="px4")
+    serve.add_argument("--world", default=None, help="mesh file (PLY/OBJ/STL) of the world")
+    serve.add_argument("--forest", choices=["sparse", "mid", "dense", "multi"], default=None)
+    serve.add_argument("--speedup", type=float, default=1.0)
+    serve.add_argument("--duration", type=float, default=None,
+                       help="stop after this many simulated seconds (default: run until ^C)")
+    serve.add_argument("--signing-key", default=None,
+                       help="require MAVLink 2 signing with this passphrase")
+    serve.add_argument("--seed", type=int, default=0)
+
+    run = sub.add_parser("run", help="run a whole mission (lockstep by default)")
+    run.add_argument("mission", help="mission file (TOML)")
+    run.add_argument("--out", default="logs")
+    run.add_argument("--seed", type=int, default=None)
+    run.add_argument("--set", dest="overrides", action="append", default=[],
+                     metavar="KEY=VALUE")
+    run.add_argument("--realtime", action="store_true",
+                     help="separate agent processes over real sockets, in real time")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "serve":
+            from emulator.autopilot.server import serve
+
+            return serve(args)
+        from emulator.missions import run_cli
+
+        return run_cli(args)
+    except UsageError as err:
+        print(f"fp-emulator {args.command}: {err}", file=sys.stderr)
+        return 2
+    except ValueError as err:
+        # fp_flight's BadInput (mission files) is a ValueError with a one-line message.
+        if type(err).__name__ in {"BadInput", "MissionError"}:
+            print(f"fp-emulator {args.command}: {err}", file=sys.stderr)
+            return 2
+        raise
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

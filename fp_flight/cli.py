@@ -1,0 +1,56 @@
+"""``fp-flight``: the onboard agent (``fly``) and the post-flight review (``review``).
+
+Exit codes: 0 success, 1 the mission ran but failed its criterion, 2 bad input (a
+one-line message naming the file, field or argument).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from fp_flight.errors import BadInput
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="fp-flight", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    fly = sub.add_parser("fly", help="run the onboard agent against one autopilot")
+    fly.add_argument("--connect", required=True,
+                     help="autopilot link: udpin://0.0.0.0:14540, udp://host:port, "
+                          "tcp://127.0.0.1:5760 or serial:///dev/ttyACM0:921600")
+    fly.add_argument("--lidar", required=True, help="scan source, e.g. udp://0.0.0.0:7400")
+    fly.add_argument("--id", type=int, required=True, help="drone index in the team (0-based)")
+    fly.add_argument("--mission", required=True, help="mission file (TOML)")
+    fly.add_argument("--peers", nargs="*", default=[], help="peer agents, host:port")
+    fly.add_argument("--listen", default=None, help="local comms address, host:port")
+    fly.add_argument("--out", default="logs", help="folder for the MCAP log")
+    fly.add_argument("--set", dest="overrides", action="append", default=[],
+                     metavar="KEY=VALUE", help="override a mission field")
+
+    review = sub.add_parser("review", help="review MCAP logs: summary.json and report.html")
+    review.add_argument("logs", nargs="+", help="one or more .mcap files")
+    review.add_argument("--out", default=None, help="output folder (default: next to the log)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "fly":
+            from fp_flight.agent_cli import fly
+
+            return fly(args)
+        from fp_flight.review.cli import review
+
+        return review(args)
+    except BadInput as err:
+        print(f"fp-flight {args.command}: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,300 @@
+"""Mission files: typed, validated configuration of one run (TOML).
+
+A mission names the world, the team, the sensor, the flight limits, the planner, the
+radio model, what to log and the success criterion. Every field has a default; unknown
+fields are errors. All positions are in the world frame (ENU, metres, origin at the
+mission origin, z up); angles in degrees; durations in seconds; rates in hertz.
+
+    mission = load_mission("missions/default.toml", overrides=["team.count=3"])
+
+Errors are raised as :class:`MissionError` with a one-line message that names the file
+and the field, fit to print to a user.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from fp_flight.errors import BadInput
+
+Vec3 = tuple[float, float, float]
+
+
+class MissionError(BadInput):
+    """A mission file or override that cannot be used; the message is one line."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class WorldConfig(_Section):
+    """The volume to explore.
+
+    ``kind``: ``forest`` (generated from ``density`` and ``seed``), ``hall`` (18 x 36 x 3 m
+    hall with a few obstacles) or ``mesh`` (any mesh Open3D reads, given in ``mesh``).
+    ``bounds_min``/``bounds_max`` bound the exploration volume (world frame, metres);
+    when omitted they follow from the world kind and ``size``.
+    """
+
+    kind: Literal["forest", "hall", "mesh"] = "forest"
+    density: Literal["sparse", "mid", "dense", "multi"] = "sparse"
+    size: tuple[float, float] = (50.0, 50.0)
+    height: float = Field(2.0, gt=0, description="height of the exploration volume, m")
+    floor: float = Field(0.5, ge=0, description="lowest altitude of the volume, m")
+    mesh: str | None = None
+    bounds_min: Vec3 | None = None
+    bounds_max: Vec3 | None = None
+    branches: bool = False
+    seed: int = 0
+
+    @model_validator(mode="after")
+    def _check(self) -> WorldConfig:
+        if self.kind == "mesh" and not self.mesh:
+            raise ValueError("world.mesh is required when world.kind = 'mesh'")
+        if self.kind == "mesh" and (self.bounds_min is None or self.bounds_max is None):
+            raise ValueError("world.bounds_min and world.bounds_max are required for a mesh")
+        if any(s <= 0 for s in self.size):
+            raise ValueError("world.size must be positive")
+        lo, hi = self.bounds()
+        if any(a >= b for a, b in zip(lo, hi, strict=True)):
+            raise ValueError("world.bounds_min must be below world.bounds_max on every axis")
+        return self
+
+    def bounds(self) -> tuple[Vec3, Vec3]:
+        """Exploration volume (min corner, max corner), world frame, metres."""
+        if self.bounds_min is not None and self.bounds_max is not None:
+            return self.bounds_min, self.bounds_max
+        if self.kind == "hall":
+            return (0.0, 0.0, 0.3), (18.0, 36.0, 2.7)
+        sx, sy = self.size
+        return (0.0, 0.0, self.floor), (sx, sy, self.floor + self.height)
+
+
+class StartPose(_Section):
+    """Start pose of one drone: position in the world frame (m) and yaw (deg, ENU, from +x)."""
+
+    x: float
+    y: float
+    z: float = 0.0
+    yaw: float = 0.0
+
+
+class TeamConfig(_Section):
+    """The drones. Without ``starts`` they stand 2 m apart along +y near the origin corner."""
+
+    count: int = Field(1, ge=1, le=64)
+    flavor: Literal["px4", "ardupilot"] = "px4"
+    starts: list[StartPose] | None = None
+    spacing: float = Field(2.0, gt=0)
+    takeoff_altitude: float = Field(1.5, gt=0)
+    drone_radius: float = Field(0.25, gt=0, description="collision radius, m")
+
+    @model_validator(mode="after")
+    def _check(self) -> TeamConfig:
+        if self.starts is not None and len(self.starts) != self.count:
+            raise ValueError(
+                f"team.starts has {len(self.starts)} poses but team.count is {self.count}"
+            )
+        return self
+
+    def start_poses(self, origin: Vec3 = (1.0, 1.0, 0.0)) -> list[StartPose]:
+        """The start pose of every drone (given, or the default line)."""
+        if self.starts is not None:
+            return list(self.starts)
+        ox, oy, oz = origin
+        return [StartPose(x=ox, y=oy + i * self.spacing, z=oz, yaw=0.0) for i in range(self.count)]
+
+
+class SensorConfig(_Section):
+    """The exploration sensor, as the emulator models it and the agent assumes it.
+
+    ``lidar``: Livox Mid-360-like (360 deg horizontal, ``fov_v_min``..``fov_v_max``
+    vertical, non-repetitive pattern). ``depth``: a depth camera ``fov_h`` x ``fov_v``.
+    ``range`` is the maximum range (m); ``axis_range`` optionally limits it per body axis
+    (x, y, z), as the paper's flights did. ``mount_pitch`` tilts the sensor down (deg) so
+    that the ground stays in view and height stays observable.
+    """
+
+    model: Literal["lidar", "depth"] = "lidar"
+    range: float = Field(10.0, gt=0)
+    min_range: float = Field(0.3, ge=0)
+    axis_range: Vec3 | None = None
+    rate: float = Field(10.0, gt=0)
+    points: int = Field(20_000, ge=100)
+    fov_h: float = Field(360.0, gt=0, le=360)
+    fov_v_min: float = -7.0
+    fov_v_max: float = 52.0
+    mount_pitch: float = 0.0
+    width: int = Field(160, ge=8, description="depth camera image width, px")
+    height: int = Field(120, ge=8, description="depth camera image height, px")
+    noise: float = Field(0.02, ge=0, description="range noise std, m")
+    dropout: float = Field(0.0, ge=0, lt=1)
+
+    @model_validator(mode="after")
+    def _check(self) -> SensorConfig:
+        if self.fov_v_min >= self.fov_v_max:
+            raise ValueError("sensor.fov_v_min must be below sensor.fov_v_max")
+        if self.min_range >= self.range:
+            raise ValueError("sensor.min_range must be below sensor.range")
+        return self
+
+
+class LimitsConfig(_Section):
+    """Flight limits that every setpoint obeys (the paper's flights: 1 m/s, 1 m/s^2)."""
+
+    v_max: float = Field(1.0, gt=0, description="m/s")
+    a_max: float = Field(1.0, gt=0, description="m/s^2")
+    vz_max: float = Field(0.5, gt=0, description="m/s")
+    yaw_rate_max: float = Field(45.0, gt=0, description="deg/s")
+    setpoint_rate: float = Field(20.0, ge=20, description="Hz")
+    safety_margin: float = Field(0.3, ge=0, description="added to the drone radius, m")
+    min_separation: float = Field(1.5, gt=0, description="between drones, m")
+    geofence_margin: float = Field(1.0, ge=0, description="beyond the exploration bounds, m")
+    fly_unknown: bool = Field(
+        False, description="plan through unknown space (risky: it may hide obstacles)"
+    )
+
+
+class MapConfig(_Section):
+    """Onboard occupancy map."""
+
+    voxel: float = Field(0.2, gt=0, description="m")
+    icp_voxel: float = Field(0.5, gt=0, description="KISS-ICP voxel, m")
+
+
+class PlannerConfig(_Section):
+    """Target selection. The paper's weights: (lambda_fp, lambda_m, lambda_d) = (0.6, 0.6, 0.4)."""
+
+    kind: Literal["greedy", "froshe", "fame"] = "greedy"
+    fp: bool = True
+    clustering: Literal["dpgmm", "kmeans"] = "dpgmm"
+    max_components: int | None = Field(None, ge=1)
+    lambda_fp: float = 0.6
+    lambda_m: float = 0.6
+    lambda_d: float = 0.4
+    kappa_fp: float = 1.0
+    kappa_a: float = 1.0
+    kappa_r: float = 1.0
+    replan_period: float = Field(1.0, gt=0, description="s")
+    merge_radius: float = Field(0.5, ge=0, description="viewpoints closer than this merge, m")
+
+
+class RadioConfig(_Section):
+    """WiFi-style links between drones. ``range`` in metres, or ``"unlimited"``."""
+
+    range: float | Literal["unlimited"] = "unlimited"
+    loss: float = Field(0.0, ge=0, le=1)
+    latency: float = Field(0.005, ge=0, description="s")
+    bandwidth: float = Field(1_000_000.0, gt=0, description="bytes/s per drone")
+    team_key: str = "fp-flight-demo-key"
+
+    @field_validator("range")
+    @classmethod
+    def _positive(cls, v: float | str) -> float | str:
+        if isinstance(v, float | int) and not (v > 0 and math.isfinite(v)):
+            raise ValueError("radio.range must be a positive number of metres or 'unlimited'")
+        return v
+
+
+class LoggingConfig(_Section):
+    """What goes into the MCAP log besides the always-logged topics."""
+
+    scan_every: int = Field(10, ge=0, description="log every n-th scan (0: none)")
+    map_period: float = Field(2.0, gt=0, description="occupancy snapshot period, s")
+    mavlink: bool = True
+
+
+class SuccessConfig(_Section):
+    """The mission succeeds when team coverage reaches ``coverage`` within ``time_limit``."""
+
+    coverage: float = Field(0.95, gt=0, le=1)
+    time_limit: float = Field(1200.0, gt=0, description="s")
+
+
+class Mission(_Section):
+    """One run: everything an emulator mission or a flight needs to know."""
+
+    name: str = "mission"
+    description: str = ""
+    seed: int = 0
+    world: WorldConfig = WorldConfig()
+    team: TeamConfig = TeamConfig()
+    sensor: SensorConfig = SensorConfig()
+    limits: LimitsConfig = LimitsConfig()
+    map: MapConfig = MapConfig()
+    planner: PlannerConfig = PlannerConfig()
+    radio: RadioConfig = RadioConfig()
+    logging: LoggingConfig = LoggingConfig()
+    success: SuccessConfig = SuccessConfig()
+    source: Annotated[str | None, Field(exclude=True)] = None
+
+    def to_toml_dict(self) -> dict[str, Any]:
+        """The mission as plain data (for the log's metadata and summaries)."""
+        return self.model_dump(mode="json", exclude_none=True)
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Apply ``key.sub=value`` overrides (value in TOML syntax, bare words as strings)."""
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise MissionError(f"--set {item!r}: expected key=value, e.g. team.count=3")
+        parts = key.strip().split(".")
+        node = data
+        for p in parts[:-1]:
+            child = node.setdefault(p, {})
+            if not isinstance(child, dict):
+                raise MissionError(f"--set {item!r}: {p!r} is not a section")
+            node = child
+        node[parts[-1]] = _parse_value(value.strip())
+    return data
+
+
+def _one_line(err: ValidationError, origin: str) -> str:
+    first = err.errors()[0]
+    loc = ".".join(str(p) for p in first["loc"]) or "(top level)"
+    msg = first["msg"]
+    if first["type"] == "extra_forbidden":
+        msg = "unknown field"
+    more = f" (and {err.error_count() - 1} more)" if err.error_count() > 1 else ""
+    return f"{origin}: {loc}: {msg}{more}"
+
+
+def mission_from_dict(
+    data: dict[str, Any], origin: str = "mission", overrides: list[str] | None = None
+) -> Mission:
+    """Validate plain data as a mission; ``origin`` names it in error messages."""
+    data = apply_overrides(copy.deepcopy(data), overrides or [])
+    try:
+        return Mission.model_validate(data).model_copy(update={"source": origin})
+    except ValidationError as err:
+        raise MissionError(_one_line(err, origin)) from None
+
+
+def load_mission(path: str | Path, overrides: list[str] | None = None) -> Mission:
+    """Read and validate a mission file. Raises :class:`MissionError` (one line)."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MissionError(f"{path}: no such mission file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise MissionError(f"{path}: cannot read: {err}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise MissionError(f"{path}: not valid TOML: {err}") from None
+    data.setdefault("name", path.stem)
+    return mission_from_dict(data, str(path), overrides)
