@@ -1,0 +1,447 @@
+"""Sparse log-odds occupancy map of 8^3-voxel blocks (world frame, ENU metres).
+
+Voxel convention: index = floor(p / voxel), origin-aligned; centre = (index + 0.5) * voxel.
+Blocks: block = floor(index / 8); a block's voxels live in dense numpy pools (one row of
+512 voxels per block, voxel (x, y, z) of the block at ``(x * 8 + y) * 8 + z``) and a dict maps
+block coordinates to rows, so the map is sparse in blocks and dense inside them. Memory is
+about 1.5 kB per block plus 0.5 kB per block per peer layer.
+
+Log-odds are stored quantised as int8 in units of ``LOG_ODDS_QUANTUM`` (0.05): a hit adds
+0.85, a miss -0.40, clamped to [-2.0, 3.5] (OctoMap's defaults). Integer sums make the
+fusion of layers exact and order independent. States: UNKNOWN (no source ever observed the
+voxel), OCCUPIED (fused log-odds > 0), FREE (observed, fused log-odds <= 0).
+
+Layers and merging: the map keeps one layer per source (its own, ``source_id``, and the
+latest known layer of every peer). ``fused = clamp(sum of layers)``. A delta carries blocks
+of layers, each tagged with the version its source gave it; ``merge`` keeps per (source,
+block) the highest version (last-writer-wins). Hence merge is idempotent, commutative and
+associative; deltas are relayed (a map's delta includes the peer layers it holds), and a
+map's own layer is never overwritten by a delta. Two maps that observed disjoint scans and
+merged each other hold ``clamp(L_a + L_b)``, which equals one map fed all scans unless a
+voxel hit the clamping bounds in between.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from fp_flight.perception.map_delta import (
+    BLOCK_VOXELS,
+    LOG_ODDS_MAX_Q,
+    LOG_ODDS_MIN_Q,
+    MAX_BLOCK_COORD,
+    UNOBSERVED,
+    DeltaLayer,
+    MapDelta,
+)
+from fp_flight.perception.ray_carving import MARK_FREE, MARK_HIT, carve_rays
+
+UNKNOWN = np.int8(0)
+FREE = np.int8(1)
+OCCUPIED = np.int8(2)
+
+BLOCK = 8
+LOG_ODDS_QUANTUM = 0.05
+HIT_Q = 17  # +0.85
+MISS_Q = -8  # -0.40
+_OFF = MAX_BLOCK_COORD
+_BITS = 21
+_MASK = (1 << _BITS) - 1
+
+_MARK_TO_Q = np.zeros(3, np.int16)
+_MARK_TO_Q[MARK_FREE] = MISS_Q
+_MARK_TO_Q[MARK_HIT] = HIT_Q
+_LOCAL = np.stack(
+    np.meshgrid(np.arange(BLOCK), np.arange(BLOCK), np.arange(BLOCK), indexing="ij"), -1
+).reshape(-1, 3)  # (512, 3) voxel offsets inside a block, row order of the pools
+
+
+@dataclass(frozen=True)
+class IntegrateStats:
+    """What one :meth:`VoxelMap.integrate` did. ``dropped``: non-finite or zero-length
+    rays; ``truncated``: rays longer than max range (free space carved up to max range)."""
+
+    n_rays: int
+    hits: int
+    truncated: int
+    dropped: int
+    blocks_touched: int
+    blocks_changed: int
+    voxel_visits: int
+    ms: float
+
+
+def pack_blocks(coords: np.ndarray) -> np.ndarray:
+    """(K, 3) int block coordinates -> (K,) int64 keys."""
+    c = np.asarray(coords, dtype=np.int64) + _OFF
+    return (c[:, 0] << (2 * _BITS)) | (c[:, 1] << _BITS) | c[:, 2]
+
+
+def unpack_blocks(keys: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`pack_blocks`."""
+    k = np.asarray(keys, dtype=np.int64)
+    return np.stack([(k >> (2 * _BITS)) & _MASK, (k >> _BITS) & _MASK, k & _MASK], 1) - _OFF
+
+
+class _Layer:
+    """One source's log-odds per voxel plus, per block, the source's version and the local
+    map version at which this map last changed the block of this layer."""
+
+    def __init__(self, capacity: int) -> None:
+        self.values = np.full((capacity, BLOCK_VOXELS), UNOBSERVED, np.int8)
+        self.src_version = np.full(capacity, -1, np.int64)
+        self.local_version = np.full(capacity, -1, np.int64)
+
+    def grow(self, capacity: int) -> None:
+        n = self.values.shape[0]
+        self.values = np.concatenate(
+            [self.values, np.full((capacity - n, BLOCK_VOXELS), UNOBSERVED, np.int8)]
+        )
+        self.src_version = np.concatenate([self.src_version, np.full(capacity - n, -1)])
+        self.local_version = np.concatenate([self.local_version, np.full(capacity - n, -1)])
+
+    def nbytes(self, n: int) -> int:
+        return n * (BLOCK_VOXELS + 16)
+
+
+class VoxelMap:
+    """Sparse occupancy map. ``bounds`` = (lo (3,), hi (3,)) the mission's exploration volume
+    in world metres (stored for users such as frontier extraction; the map itself stores
+    whatever it observes, inside or outside). ``source_id``: this map's layer id (drone id).
+    """
+
+    def __init__(
+        self,
+        voxel: float = 0.2,
+        bounds: tuple[np.ndarray, np.ndarray] | None = None,
+        source_id: int = 0,
+        initial_blocks: int = 1024,
+    ) -> None:
+        if not np.isfinite(voxel) or voxel <= 0:
+            raise ValueError(f"voxel must be a positive number of metres, got {voxel}")
+        self.voxel = float(voxel)
+        self.bounds = (
+            None
+            if bounds is None
+            else (np.asarray(bounds[0], np.float64), np.asarray(bounds[1], np.float64))
+        )
+        self.source_id = int(source_id)
+        self.version = 0
+        self._index: dict[int, int] = {}
+        self._n = 0
+        cap = max(16, int(initial_blocks))
+        self._coords = np.zeros((cap, 3), np.int64)
+        self._fused = np.zeros((cap, BLOCK_VOXELS), np.int8)
+        self._state = np.zeros((cap, BLOCK_VOXELS), np.int8)
+        self._block_version = np.zeros(cap, np.int64)  # local version of last value change
+        self._state_version = np.zeros(cap, np.int64)  # local version of last state change
+        self._layers: dict[int, _Layer] = {self.source_id: _Layer(cap)}
+
+    # ------------------------------------------------------------------ storage
+    @property
+    def n_blocks(self) -> int:
+        """Number of allocated 8^3 blocks."""
+        return self._n
+
+    @property
+    def sources(self) -> list[int]:
+        """Ids of the layers held (own first)."""
+        return [self.source_id] + sorted(s for s in self._layers if s != self.source_id)
+
+    def nbytes(self) -> int:
+        """Bytes of map storage in use (allocated blocks, all layers)."""
+        per_block = 2 * BLOCK_VOXELS + 3 * 8 + 16
+        return self._n * per_block + sum(la.nbytes(self._n) for la in self._layers.values())
+
+    def _grow(self, need: int) -> None:
+        cap = self._coords.shape[0]
+        if need <= cap:
+            return
+        new = max(need, 2 * cap)
+        pad = new - cap
+        self._coords = np.concatenate([self._coords, np.zeros((pad, 3), np.int64)])
+        self._fused = np.concatenate([self._fused, np.zeros((pad, BLOCK_VOXELS), np.int8)])
+        self._state = np.concatenate([self._state, np.zeros((pad, BLOCK_VOXELS), np.int8)])
+        self._block_version = np.concatenate([self._block_version, np.zeros(pad, np.int64)])
+        self._state_version = np.concatenate([self._state_version, np.zeros(pad, np.int64)])
+        for layer in self._layers.values():
+            layer.grow(new)
+
+    def _layer(self, source: int) -> _Layer:
+        layer = self._layers.get(source)
+        if layer is None:
+            layer = _Layer(self._coords.shape[0])
+            self._layers[source] = layer
+        return layer
+
+    def _lookup(self, keys: np.ndarray) -> np.ndarray:
+        """(K,) int64 keys -> (K,) slots, -1 where the block does not exist."""
+        get = self._index.get
+        return np.fromiter((get(k, -1) for k in keys.tolist()), np.int64, len(keys))
+
+    def _slots_for(self, coords: np.ndarray) -> np.ndarray:
+        """Slots of the (K, 3) unique block coords, allocating missing blocks."""
+        keys = pack_blocks(coords)
+        slots = self._lookup(keys)
+        missing = np.flatnonzero(slots < 0)
+        if missing.size:
+            start = self._n
+            self._grow(start + missing.size)
+            new = np.arange(start, start + missing.size)
+            self._coords[new] = coords[missing]
+            self._index.update(zip(keys[missing].tolist(), new.tolist(), strict=True))
+            self._n += missing.size
+            slots[missing] = new
+        return slots
+
+    def block_slots(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Voxel indices (M, 3) int64 -> (slots (M,) with -1 for unallocated, row (M,))."""
+        bc = idx >> 3
+        lin = ((idx[:, 0] & 7) * BLOCK + (idx[:, 1] & 7)) * BLOCK + (idx[:, 2] & 7)
+        keys = pack_blocks(bc)
+        uniq, inv = np.unique(keys, return_inverse=True)
+        return self._lookup(uniq)[inv], lin
+
+    # ------------------------------------------------------------------ fusion
+    def _refuse(self, slots: np.ndarray) -> None:
+        """Recompute fused log-odds and states of ``slots`` from all layers; stamps versions
+        of the blocks whose values or states changed with ``self.version``."""
+        total = np.zeros((slots.size, BLOCK_VOXELS), np.int16)
+        observed = np.zeros((slots.size, BLOCK_VOXELS), bool)
+        for layer in self._layers.values():
+            v = layer.values[slots]
+            obs = v != UNOBSERVED
+            total += np.where(obs, v, 0)
+            observed |= obs
+        fused = np.clip(total, LOG_ODDS_MIN_Q, LOG_ODDS_MAX_Q).astype(np.int8)
+        state = np.where(observed, np.where(fused > 0, OCCUPIED, FREE), UNKNOWN).astype(np.int8)
+        changed = (fused != self._fused[slots]).any(1) | (state != self._state[slots]).any(1)
+        state_changed = (state != self._state[slots]).any(1)
+        self._fused[slots] = fused
+        self._state[slots] = state
+        self._block_version[slots[changed]] = self.version
+        self._state_version[slots[state_changed]] = self.version
+
+    # ------------------------------------------------------------------ integration
+    def integrate(
+        self, origin_world: np.ndarray, points_world: np.ndarray, max_range: float
+    ) -> IntegrateStats:
+        """Integrate one scan: rays from ``origin_world`` (3,) to ``points_world`` (N, 3),
+        world frame, metres. End voxels of rays up to ``max_range`` are hits; every voxel a
+        ray passes before its end is a miss (a hit in the same scan wins). Rays longer than
+        ``max_range`` carve free space up to ``max_range`` only (so a no-return ray can be
+        passed as any point along its direction beyond max range). Non-finite points are
+        dropped and counted. Each voxel is updated at most once per call."""
+        t0 = time.perf_counter()
+        o = np.asarray(origin_world, np.float64).reshape(3)
+        pts = np.asarray(points_world, np.float64).reshape(-1, 3)
+        n_rays = pts.shape[0]
+        if not np.all(np.isfinite(o)) or not np.isfinite(max_range) or max_range <= 0:
+            return IntegrateStats(n_rays, 0, 0, n_rays, 0, 0, 0, _ms(t0))
+        vec = pts - o
+        dist = np.sqrt(np.einsum("ij,ij->i", vec, vec))
+        good = np.isfinite(dist) & (dist > 1e-9)
+        dropped = int(n_rays - good.sum())
+        vec, dist = vec[good], dist[good]
+        far = dist > max_range
+        ends = o + vec * np.where(far, max_range / np.where(far, dist, 1.0), 1.0)[:, None]
+        is_hit = ~far
+        if ends.shape[0] == 0:
+            return IntegrateStats(n_rays, 0, 0, dropped, 0, 0, 0, _ms(t0))
+        v = self.voxel
+        lo = np.floor(np.minimum(ends.min(0), o) / v).astype(np.int64) >> 3 << 3
+        hi = (np.floor(np.maximum(ends.max(0), o) / v).astype(np.int64) >> 3 << 3) + BLOCK
+        nb = tuple(int(s) // BLOCK for s in hi - lo)
+        scratch = np.zeros(nb + (BLOCK_VOXELS,), np.int8)
+        touched = np.zeros(nb, bool)
+        visits = carve_rays(o / v - lo, ends / v - lo, is_hit, scratch, touched)
+        tb = np.argwhere(touched)
+        changed = 0
+        if tb.size:
+            marks = scratch[tb[:, 0], tb[:, 1], tb[:, 2]]
+            slots = self._slots_for(tb + (lo >> 3))
+            own = self._layers[self.source_id]
+            old = own.values[slots]
+            new = np.clip(
+                np.where(old == UNOBSERVED, 0, old).astype(np.int16) + _MARK_TO_Q[marks],
+                LOG_ODDS_MIN_Q,
+                LOG_ODDS_MAX_Q,
+            ).astype(np.int8)
+            new[(marks == 0) & (old == UNOBSERVED)] = UNOBSERVED
+            diff = (new != old).any(1)
+            slots = slots[diff]
+            changed = int(slots.size)
+            if changed:
+                self.version += 1
+                own.values[slots] = new[diff]
+                own.src_version[slots] = self.version
+                own.local_version[slots] = self.version
+                self._refuse(slots)
+        return IntegrateStats(
+            n_rays,
+            int(is_hit.sum()),
+            int(far.sum()),
+            dropped,
+            int(tb.shape[0]),
+            changed,
+            int(visits),
+            _ms(t0),
+        )
+
+    # ------------------------------------------------------------------ queries
+    def _voxel_index(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p = np.asarray(points, np.float64).reshape(-1, 3)
+        finite = np.all(np.isfinite(p), 1) & np.all(np.abs(p) < MAX_BLOCK_COORD * self.voxel, 1)
+        idx = np.floor(np.where(finite[:, None], p, 0.0) / self.voxel).astype(np.int64)
+        return idx, finite
+
+    def query(self, points: np.ndarray) -> np.ndarray:
+        """States (M,) int8 of the voxels containing ``points`` (M, 3) world metres;
+        non-finite points are UNKNOWN."""
+        idx, finite = self._voxel_index(points)
+        slots, lin = self.block_slots(idx)
+        ok = (slots >= 0) & finite
+        out = np.zeros(idx.shape[0], np.int8)
+        out[ok] = self._state[slots[ok], lin[ok]]
+        return out
+
+    def log_odds(self, points: np.ndarray) -> np.ndarray:
+        """Fused log-odds (M,) float32 (natural log of odds) at ``points``; 0 where unknown."""
+        idx, finite = self._voxel_index(points)
+        slots, lin = self.block_slots(idx)
+        ok = (slots >= 0) & finite
+        out = np.zeros(idx.shape[0], np.float32)
+        out[ok] = self._fused[slots[ok], lin[ok]].astype(np.float32) * LOG_ODDS_QUANTUM
+        return out
+
+    def _blocks_in(self, lo: np.ndarray | None, hi: np.ndarray | None) -> np.ndarray:
+        """Slots of blocks overlapping the world box [lo, hi] (all if None)."""
+        slots = np.arange(self._n)
+        if lo is None and hi is None:
+            return slots
+        size = BLOCK * self.voxel
+        c = self._coords[: self._n]
+        keep = np.ones(self._n, bool)
+        if lo is not None:
+            keep &= np.all((c + 1) * size > np.asarray(lo, np.float64), 1)
+        if hi is not None:
+            keep &= np.all(c * size <= np.asarray(hi, np.float64), 1)
+        return slots[keep]
+
+    def _centers_where(self, mask_fn, lo: np.ndarray | None, hi: np.ndarray | None) -> np.ndarray:
+        slots = self._blocks_in(lo, hi)
+        rows, lin = np.nonzero(mask_fn(self._state[slots]))
+        idx = self._coords[slots[rows]] * BLOCK + _LOCAL[lin]
+        centers = (idx + 0.5) * self.voxel
+        keep = np.ones(len(centers), bool)
+        if lo is not None:
+            keep &= np.all(centers >= np.asarray(lo, np.float64), 1)
+        if hi is not None:
+            keep &= np.all(centers <= np.asarray(hi, np.float64), 1)
+        return centers[keep]
+
+    def known_centers(
+        self, lo: np.ndarray | None = None, hi: np.ndarray | None = None
+    ) -> np.ndarray:
+        """(K, 3) world centres of FREE or OCCUPIED voxels whose centre lies in [lo, hi]."""
+        return self._centers_where(lambda s: s != UNKNOWN, lo, hi)
+
+    def occupied_centers(
+        self, lo: np.ndarray | None = None, hi: np.ndarray | None = None
+    ) -> np.ndarray:
+        """(K, 3) world centres of OCCUPIED voxels whose centre lies in [lo, hi]."""
+        return self._centers_where(lambda s: s == OCCUPIED, lo, hi)
+
+    def dense(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Dense crop of the voxels whose centres lie in [lo, hi] (world metres).
+
+        Returns ``(origin (3,), states (X, Y, Z) int8)``: ``origin`` is the world centre of
+        crop voxel (0, 0, 0), so crop voxel (i, j, k) has centre ``origin + (i, j, k) * voxel``
+        and map index ``round(origin / voxel - 0.5) + (i, j, k)``."""
+        lo = np.asarray(lo, np.float64)
+        hi = np.asarray(hi, np.float64)
+        i0 = np.ceil(lo / self.voxel - 0.5).astype(np.int64)
+        i1 = np.floor(hi / self.voxel - 0.5).astype(np.int64) + 1
+        shape = np.maximum(i1 - i0, 0)
+        out = np.zeros(tuple(int(s) for s in shape), np.int8)
+        if out.size:
+            slots = self._blocks_in(lo - self.voxel, hi + self.voxel)
+            if slots.size:
+                idx = self._coords[slots][:, None, :] * BLOCK + _LOCAL[None] - i0  # (K,512,3)
+                inside = np.all((idx >= 0) & (idx < shape), 2)
+                rows, lin = np.nonzero(inside)
+                ii = idx[rows, lin]
+                out[ii[:, 0], ii[:, 1], ii[:, 2]] = self._state[slots[rows], lin]
+        return (i0 + 0.5) * self.voxel, out
+
+    def changed_blocks_since(self, version: int) -> np.ndarray:
+        """(K, 3) block coordinates whose *state* changed after map version ``version``."""
+        sel = np.flatnonzero(self._state_version[: self._n] > version)
+        return self._coords[sel]
+
+    def block_states(self, coords: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States (K, 8, 8, 8) of the given block coords (UNKNOWN for unallocated blocks)
+        and a (K,) bool telling which exist."""
+        coords = np.asarray(coords, np.int64).reshape(-1, 3)
+        slots = self._lookup(pack_blocks(coords))
+        exists = slots >= 0
+        out = np.zeros((coords.shape[0], BLOCK_VOXELS), np.int8)
+        out[exists] = self._state[slots[exists]]
+        return out.reshape(-1, BLOCK, BLOCK, BLOCK), exists
+
+    # ------------------------------------------------------------------ sharing
+    def delta_since(self, version: int) -> MapDelta:
+        """Every layer block (own and relayed peers') that changed here after ``version``."""
+        layers = []
+        for source in self.sources:
+            layer = self._layers[source]
+            sel = np.flatnonzero(layer.local_version[: self._n] > version)
+            if sel.size:
+                layers.append(
+                    DeltaLayer(
+                        source,
+                        self._coords[sel].copy(),
+                        layer.src_version[sel].copy(),
+                        layer.values[sel].copy(),
+                    )
+                )
+        return MapDelta(self.voxel, self.source_id, self.version, layers)
+
+    def merge(self, delta: MapDelta) -> int:
+        """Merge a peer's delta; returns the number of layer blocks that were newer.
+
+        Per (source, block) the higher source version wins; blocks of this map's own source
+        are ignored. Idempotent and order independent. Raises ``ValueError`` if the voxel
+        size differs."""
+        if abs(delta.voxel - self.voxel) > 1e-9:
+            raise ValueError(f"map delta voxel {delta.voxel} != map voxel {self.voxel}")
+        updates: list[tuple[_Layer, np.ndarray, np.ndarray, np.ndarray]] = []
+        for dl in delta.layers:
+            if dl.source == self.source_id or dl.coords.shape[0] == 0:
+                continue
+            keys = pack_blocks(dl.coords)
+            order = np.lexsort((dl.versions, keys))  # per key, the highest version last
+            ks = keys[order]
+            pick = order[np.r_[ks[1:] != ks[:-1], True]]
+            layer = self._layer(dl.source)  # before allocation, so it grows with the pools
+            slots = self._slots_for(dl.coords[pick])
+            newer = dl.versions[pick] > layer.src_version[slots]
+            if newer.any():
+                p = pick[newer]
+                updates.append((layer, slots[newer], dl.versions[p], dl.values[p]))
+        if not updates:
+            return 0
+        self.version += 1
+        for layer, slots, versions, values in updates:
+            layer.values[slots] = values
+            layer.src_version[slots] = versions
+            layer.local_version[slots] = self.version
+        self._refuse(np.unique(np.concatenate([u[1] for u in updates])))
+        return sum(int(u[1].size) for u in updates)
+
+
+def _ms(t0: float) -> float:
+    return (time.perf_counter() - t0) * 1e3
