@@ -1,0 +1,277 @@
+"""Load one MCAP log into arrays for the review (times in seconds since mission start,
+positions world ENU metres). Scans are counted but not decoded; of the map snapshots only
+the last per drone is decoded. Messages that do not parse are skipped and counted."""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from collections import Counter, defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fp_flight.logging import topics
+from fp_flight.logging.encode import unpack_points
+from fp_flight.logging.reader import LogReader
+from fp_flight.mission import MissionError, mission_from_dict
+
+_SKIP = {"scan", "frontiers", "viewpoints", "target", "path", "tf", "events"}
+
+
+def _arr(rows: list[Any], width: int) -> np.ndarray:
+    """Rows of numbers to a float (N, width) array; None -> NaN."""
+    if not rows:
+        return np.zeros((0, width))
+    a = np.array(rows, dtype=object).reshape(len(rows), width)
+    a[a == None] = np.nan  # noqa: E711 - elementwise test for JSON null
+    return a.astype(float)
+
+
+@dataclass
+class Limits:
+    """Limits and targets the review checks against (from /mission or the metadata)."""
+
+    v_max: float = 1.0
+    a_max: float = 1.0
+    min_separation: float = 1.5
+    coverage_target: float = 0.95
+    bounds_min: tuple[float, ...] = (0.0, 0.0, 0.0)
+    bounds_max: tuple[float, ...] = (50.0, 50.0, 2.5)
+    planner: str = ""
+    fp: bool | None = None
+    source: str = "defaults"
+
+
+@dataclass
+class Drone:
+    """Everything the log says about one drone. ``*_t``: (N,) seconds."""
+
+    index: int
+    pose_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    pose: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    truth_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    truth: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    state_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    state_pos: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    state_vel: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    modes: list[tuple[float, float, str]] = field(default_factory=list)
+    sp_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    sp_vel: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    sp_limited: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    cov_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    cov: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    fp_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    fp_latency_ms: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    fp_components: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    fp_effective: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    fp_viewpoints: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    responsibility: dict[str, Any] | None = None
+    responsibility_t: float = math.nan
+    comms: dict[str, np.ndarray] = field(default_factory=dict)
+    mavlink: Counter[str] = field(default_factory=Counter)
+    map_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    scans: int = 0
+
+
+@dataclass
+class Flight:
+    """One reviewed log."""
+
+    path: Path
+    name: str
+    metadata: dict[str, dict[str, str]]
+    limits: Limits
+    truncated: bool
+    problem: str
+    duration_s: float
+    drones: dict[int, Drone]
+    truth_cov_t: np.ndarray
+    truth_team: np.ndarray
+    truth_per_drone: np.ndarray
+    log_lines: list[tuple[float, int, str, str]]
+    topic_counts: Counter[str]
+    bad_messages: int
+
+    @property
+    def has_truth(self) -> bool:
+        return any(d.truth_t.size for d in self.drones.values())
+
+
+def _effective(weights: list[Any]) -> float:
+    w = np.asarray([x for x in weights if x is not None], dtype=float)
+    w = w[np.isfinite(w) & (w > 0)]
+    if not w.size:
+        return math.nan
+    w = w / w.sum()
+    return float(np.exp(-(w * np.log(w)).sum()))
+
+
+def _limits(mission_msg: dict[str, Any] | None, meta: dict[str, str]) -> Limits:
+    if mission_msg:
+        lim = Limits(source="/mission")
+        for key in ("v_max", "a_max", "min_separation", "coverage_target", "planner", "fp"):
+            if mission_msg.get(key) is not None:
+                setattr(lim, key, mission_msg[key])
+        for key in ("bounds_min", "bounds_max"):
+            if mission_msg.get(key):
+                setattr(lim, key, tuple(float(v) for v in mission_msg[key]))
+        return lim
+    text = meta.get("mission", "")
+    if text:
+        try:
+            m = mission_from_dict(tomllib.loads(text), "log metadata")
+        except (tomllib.TOMLDecodeError, MissionError):
+            return Limits()
+        lo, hi = m.world.bounds()
+        return Limits(m.limits.v_max, m.limits.a_max, m.limits.min_separation,
+                      m.success.coverage, lo, hi, m.planner.kind, m.planner.fp,
+                      "metadata mission")
+    return Limits()
+
+
+def load_flight(path: str | Path) -> Flight:
+    """Read ``path`` (tolerating truncation). Raises ``BadInput`` if it is not MCAP."""
+    reader = LogReader(path)
+    rows: dict[tuple[int, str], list[Any]] = defaultdict(list)
+    modes: dict[int, list[tuple[float, str]]] = defaultdict(list)
+    resp: dict[int, list[tuple[float, bytes]]] = defaultdict(list)
+    last_map: dict[int, bytes] = {}
+    mav: dict[int, Counter[str]] = defaultdict(Counter)
+    scans: Counter[int] = Counter()
+    counts: Counter[str] = Counter()
+    cov_rows: list[Any] = []
+    logs: list[tuple[float, int, str, str]] = []
+    mission_msg: dict[str, Any] | None = None
+    route: dict[str, tuple[str, int | None]] = {}
+    bad = 0
+    t_end = 0
+    for m in reader.messages():
+        counts[m.topic] += 1
+        t_end = max(t_end, m.log_time_ns)
+        r = route.get(m.topic)
+        if r is None:
+            found = topics.match(m.topic)
+            leaf = m.topic.rsplit("/uav", 1)[-1].split("/", 1)[-1] if found else ""
+            if found and m.topic.startswith("/truth/uav"):
+                leaf = "truth"
+            r = (leaf if found else "", found[1] if found else None)
+            route[m.topic] = r
+        leaf, i = r
+        if leaf in _SKIP or not leaf:
+            if leaf == "scan" and i is not None:
+                scans[i] += 1
+            continue
+        t = m.log_time_ns * 1e-9
+        try:
+            if leaf == "map" and i is not None:
+                last_map[i] = m.data
+                continue
+            if leaf == "fp/responsibility" and i is not None:
+                resp[i].append((t, m.data))
+                continue
+            msg = json.loads(m.data)
+            if leaf in ("pose", "truth"):
+                p = msg["pose"]["position"]
+                rows[(i, leaf)].append((t, p["x"], p["y"], p["z"]))
+            elif leaf == "state":
+                rows[(i, "state")].append((t, *msg["position"], *msg["velocity"]))
+                mode = str(msg.get("mode", ""))
+                if not modes[i] or modes[i][-1][1] != mode:
+                    modes[i].append((t, mode))
+            elif leaf == "setpoint":
+                rows[(i, "setpoint")].append((t, *msg["velocity"], bool(msg.get("limited"))))
+            elif leaf == "map_stats":
+                rows[(i, "cov")].append((t, msg.get("coverage_estimate")))
+            elif leaf == "fp":
+                rows[(i, "fp")].append((t, msg.get("latency_ms"), msg.get("n_components"),
+                                        _effective(msg.get("weights") or []),
+                                        msg.get("n_viewpoints")))
+            elif leaf == "comms":
+                rows[(i, "comms:" + str(msg.get("peer", "?")))].append(
+                    (t, msg["bytes_tx"], msg["bytes_rx"], msg["packets_tx"],
+                     msg["packets_rx"], msg["dropped"]))
+            elif leaf in ("mavlink/tx", "mavlink/rx") and i is not None:
+                mav[i][f"{leaf[-2:]} {msg.get('name', '?')}"] += 1
+            elif m.topic == topics.TRUTH_COVERAGE:
+                cov_rows.append((t, msg.get("team"), msg.get("per_drone") or []))
+            elif m.topic == topics.LOG:
+                logs.append((t, int(msg.get("level", 0)), str(msg.get("name", "")),
+                             str(msg.get("message", ""))))
+            elif m.topic == topics.MISSION:
+                mission_msg = msg
+        except (ValueError, KeyError, TypeError, AttributeError):
+            bad += 1
+    meta = reader.metadata.get("fp-flight", {})
+    limits = _limits(mission_msg, meta)
+    n_team = int(mission_msg["team_size"]) if mission_msg and mission_msg.get(
+        "team_size") else 0
+    indices = sorted({i for (i, _k) in rows if i is not None} | set(scans) | set(range(n_team)))
+    drones = {i: _drone(i, rows, modes.get(i, []), t_end * 1e-9) for i in indices}
+    for i, frames in resp.items():
+        if i in drones and frames:
+            t, data = frames[len(frames) // 2]
+            try:
+                drones[i].responsibility = json.loads(data)
+                drones[i].responsibility_t = t
+            except ValueError:
+                bad += 1
+    for i, data in last_map.items():
+        try:
+            drones[i].map_points, _ = unpack_points(json.loads(data))
+        except (ValueError, KeyError, TypeError):
+            bad += 1
+    for i, c in mav.items():
+        drones[i].mavlink = c
+    for i, n in scans.items():
+        drones[i].scans = n
+    ct, team, per = _coverage(cov_rows, len(indices))
+    name = meta.get("mission_name") or (mission_msg or {}).get("name") or Path(path).stem
+    return Flight(Path(path), str(name), reader.metadata, limits, reader.truncated,
+                  reader.problem, t_end * 1e-9, drones, ct, team, per, logs, counts, bad)
+
+
+def _coverage(rows: list[Any], n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    if not rows:
+        return np.zeros(0), np.zeros(0), np.zeros((0, n))
+    t = np.array([r[0] for r in rows])
+    team = _arr([[r[1]] for r in rows], 1)[:, 0]
+    per = np.full((len(rows), n), np.nan)
+    for k, r in enumerate(rows):
+        vals = [np.nan if v is None else float(v) for v in r[2]][:n]
+        per[k, :len(vals)] = vals
+    order = np.argsort(t, kind="stable")
+    return t[order], team[order], per[order]
+
+
+def _sorted(a: np.ndarray) -> np.ndarray:
+    return a[np.argsort(a[:, 0], kind="stable")] if a.size else a
+
+
+def _drone(i: int, rows: dict[tuple[int, str], list[Any]],
+           mode_changes: list[tuple[float, str]], t_end: float) -> Drone:
+    d = Drone(i)
+    pose = _sorted(_arr(rows.get((i, "pose"), []), 4))
+    d.pose_t, d.pose = pose[:, 0], pose[:, 1:4]
+    truth = _sorted(_arr(rows.get((i, "truth"), []), 4))
+    d.truth_t, d.truth = truth[:, 0], truth[:, 1:4]
+    st = _sorted(_arr(rows.get((i, "state"), []), 7))
+    d.state_t, d.state_pos, d.state_vel = st[:, 0], st[:, 1:4], st[:, 4:7]
+    sp = _sorted(_arr(rows.get((i, "setpoint"), []), 5))
+    d.sp_t, d.sp_vel, d.sp_limited = sp[:, 0], sp[:, 1:4], sp[:, 4] > 0.5
+    cov = _sorted(_arr(rows.get((i, "cov"), []), 2))
+    d.cov_t, d.cov = cov[:, 0], cov[:, 1]
+    fp = _sorted(_arr(rows.get((i, "fp"), []), 5))
+    d.fp_t, d.fp_latency_ms, d.fp_components, d.fp_effective, d.fp_viewpoints = fp.T
+    for (j, key), vals in rows.items():
+        if j == i and key.startswith("comms:"):
+            d.comms[key[6:]] = _sorted(_arr(vals, 6))
+    d.modes = [(t0, (mode_changes[k + 1][0] if k + 1 < len(mode_changes) else t_end), mode)
+               for k, (t0, mode) in enumerate(mode_changes)]
+    if not d.pose_t.size and d.state_t.size:
+        d.pose_t, d.pose = d.state_t, d.state_pos
+    return d
+
