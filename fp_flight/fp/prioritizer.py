@@ -51,9 +51,11 @@ from fp_flight.fp.priorities import Priorities
 Clustering = Literal["dpgmm", "kmeans"]
 
 
-def _check_inputs(
+def check_inputs(
     positions: np.ndarray, gains: np.ndarray, robot_position: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Validated float copies of (positions (N, 3), gains (N,), robot_position (3,));
+    ValueError naming the argument for a wrong shape, NaN/inf, or a negative gain."""
     pos = np.asarray(positions, dtype=float)
     if pos.size == 0:
         pos = pos.reshape(0, 3)
@@ -173,7 +175,7 @@ class FrontierPrioritizer:
         """Priorities of N viewpoints at ``positions`` (N, 3) with ``gains`` (N,) >= 0 (bits)
         for a robot at ``robot_position`` (3,); all world frame (ENU), metres."""
         t0 = time.perf_counter()
-        pos, g, robot = _check_inputs(positions, gains, robot_position)
+        pos, g, robot = check_inputs(positions, gains, robot_position)
         n = pos.shape[0]
         if n == 0:
             return _empty(0, pos, (time.perf_counter() - t0) * 1e3)

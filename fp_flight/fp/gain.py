@@ -1,0 +1,164 @@
+"""Information gain of every viewpoint along its routed path (the paper's Sec. II-B-1).
+
+I(xi) = H(m) - H(m_hat^xi): the entropy removed when the cells the sensor would see along the
+routed path from the drone to xi, up to and including xi, turn unknown -> known. Binary map
+entropy: an UNKNOWN cell has p = 0.5, 1 bit; a known one 0 bits; so I is the number of
+unknown cells seen, in bits.
+
+One graph search for all viewpoints: the paths are read from one :class:`CostField`
+(a Dijkstra from the drone); unreachable viewpoints get I = 0 and distance inf.
+
+Approximations (to run in tens of ms for N = 500 on a 50 m forest):
+
+* Coarse unknown grid: the unknown mask is block-summed into cubes of ``block`` m (2 m by
+  default); a block counts as seen, with all its unknown cells, when its centre is within the
+  sensor's range and field of view of a sensor position.
+* Path sampling: sensor positions are the viewpoint itself (heading = its yaw) and path cells
+  every ``spacing`` m (range / 2 by default) back to the start (heading = direction of
+  travel). Samples sit at path depths that are multiples of the step count, so paths sharing
+  a prefix share their samples, and the visibility of each sampled cell is computed once.
+* No occlusion: known cells and trunks do not hide the unknown behind them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fp_flight.control.search import CostField
+from fp_flight.fp.equations import binary_entropy
+from fp_flight.mission import SensorConfig
+
+UNKNOWN = 0
+UNKNOWN_CELL_BITS = float(binary_entropy(0.5))  # 1 bit
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Range (m) and field of view (deg: horizontal total, vertical min/max elevation)."""
+
+    range: float = 10.0
+    fov_h: float = 360.0
+    fov_v_min: float = -7.0
+    fov_v_max: float = 52.0
+
+    @classmethod
+    def from_config(cls, cfg: SensorConfig) -> SensorModel:
+        """The sensor of a mission file (``mount_pitch`` shifts the vertical band)."""
+        return cls(cfg.range, cfg.fov_h, cfg.fov_v_min + cfg.mount_pitch,
+                   cfg.fov_v_max + cfg.mount_pitch)
+
+
+@dataclass(frozen=True)
+class GainResult:
+    """``gains`` (N,) bits, ``distances`` (N,) routed path length m (inf unreachable),
+    ``samples`` (N,) sensor positions used per viewpoint (0 when unreachable)."""
+
+    gains: np.ndarray
+    distances: np.ndarray
+    samples: np.ndarray
+
+
+def unknown_blocks(
+    origin: np.ndarray, states: np.ndarray, voxel: float, block: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Centres (B, 3) world m and unknown-cell counts (B,) of the blocks holding unknown."""
+    b = max(1, int(round(block / voxel)))
+    unk = states == UNKNOWN
+    pad = [(0, (-s) % b) for s in unk.shape]
+    u = np.pad(unk, pad)
+    X, Y, Z = (n // b for n in u.shape)
+    counts = u.reshape(X, b, Y, b, Z, b).sum(axis=(1, 3, 5))
+    nz = np.argwhere(counts > 0)
+    lo = np.asarray(origin, dtype=float)
+    hi = lo + np.array(states.shape) * voxel
+    # centre of the part of the block inside the crop
+    c0 = lo + nz * b * voxel
+    centres = (c0 + np.minimum(c0 + b * voxel, hi)) / 2.0
+    return centres, counts[tuple(nz.T)].astype(float)
+
+
+def _visible(
+    sensors: np.ndarray, headings: np.ndarray, blocks: np.ndarray, sensor: SensorModel
+) -> np.ndarray:
+    """(S, B) bool: block centre within range and FoV of each sensor position (S, 3)."""
+    d = blocks[None, :, :] - sensors[:, None, :]
+    horiz2 = d[..., 0] ** 2 + d[..., 1] ** 2
+    vis = horiz2 + d[..., 2] ** 2 <= sensor.range**2
+    elev = np.arctan2(d[..., 2], np.sqrt(horiz2))
+    vis &= (elev >= np.radians(sensor.fov_v_min)) & (elev <= np.radians(sensor.fov_v_max))
+    if sensor.fov_h < 360.0:
+        az = np.arctan2(d[..., 1], d[..., 0]) - headings[:, None]
+        az = (az + np.pi) % (2 * np.pi) - np.pi
+        vis &= np.abs(az) <= np.radians(sensor.fov_h) / 2
+    return vis
+
+
+def information_gain(
+    cost_field: CostField,
+    origin: np.ndarray,
+    states: np.ndarray,
+    voxel: float,
+    positions: np.ndarray,
+    yaws: np.ndarray,
+    sensor: SensorModel,
+    block: float = 2.0,
+    spacing: float | None = None,
+) -> GainResult:
+    """Gains (bits) of viewpoints ``positions`` (N, 3) / ``yaws`` (N,) rad on the map crop
+    (``origin``, ``states``, ``voxel``) for paths read from ``cost_field`` (from the drone)."""
+    pos = np.asarray(positions, dtype=float).reshape(-1, 3)
+    yaws = np.asarray(yaws, dtype=float).reshape(-1)
+    n = len(pos)
+    if yaws.shape != (n,):
+        raise ValueError(f"yaws must have shape ({n},), got {yaws.shape}")
+    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(yaws))):
+        raise ValueError("positions / yaws contain NaN or inf")
+    gains = np.zeros(n)
+    samples = np.zeros(n, dtype=np.intp)
+    goal = cost_field.goal_cells(pos) if n else np.zeros(0, dtype=np.intp)
+    reach = goal >= 0
+    distances = np.where(reach, cost_field.costs.reshape(-1)[np.maximum(goal, 0)], np.inf)
+    centres, counts = unknown_blocks(origin, states, voxel, block)
+    if not reach.any() or len(counts) == 0:
+        return GainResult(gains, distances, samples)
+
+    # path samples at depths that are multiples of k cells (shared by common prefixes)
+    spacing = sensor.range / 2.0 if spacing is None else spacing
+    k = max(1, int(round(spacing / (cost_field.voxel * 1.2))))  # ~1.2 cell per step
+    depth = cost_field.depth()
+    tables = cost_field.ancestor_tables(int(k).bit_length())
+    g = goal[reach]
+    cur = g.copy()
+    rem = depth[g] % k
+    for j, table in enumerate(tables):
+        bit = (rem >> j) & 1 == 1
+        cur = np.where(bit, table[cur], cur)
+    jump_k = np.arange(cost_field.parent.size)
+    for j, table in enumerate(tables):
+        if (k >> j) & 1:
+            jump_k = table[jump_k]
+    chain = [cur]
+    while True:
+        nxt = jump_k[chain[-1]]
+        if np.array_equal(nxt, chain[-1]):
+            break
+        chain.append(nxt)
+    path_cells = np.stack(chain, axis=1)  # (R, S): goal-side first, start last (repeats)
+    uniq, inv = np.unique(path_cells, return_inverse=True)
+    inv = inv.reshape(path_cells.shape)
+    sens = cost_field.centres(uniq)
+    heading_from = cost_field.centres(jump_k[uniq])
+    step = sens - heading_from
+    headings = np.arctan2(step[:, 1], step[:, 0])
+
+    vis_path = _visible(sens, headings, centres, sensor)  # (U, B)
+    vis_goal = _visible(pos[reach], yaws[reach], centres, sensor)  # (R, B)
+    seen = vis_goal.copy()
+    for s in range(path_cells.shape[1]):
+        seen |= vis_path[inv[:, s]]
+    gains[reach] = (seen @ counts) * UNKNOWN_CELL_BITS
+    # distinct samples: the viewpoint plus distinct path cells (the start repeats at the end)
+    samples[reach] = 2 + np.count_nonzero(path_cells[:, 1:] != path_cells[:, :-1], axis=1)
+    return GainResult(gains, distances, samples)

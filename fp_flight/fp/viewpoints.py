@@ -1,0 +1,93 @@
+"""One viewpoint per frontier (the paper's Sec. II-B-1): a pose in free space facing the unknown.
+
+For frontier f with centre c_f and unit direction u_f towards the unknown (world ENU), the
+candidates are c_f - d * h_f for the back-off distances d in ``offsets`` (tried in order),
+with h_f the horizontal part of u_f (normalised; zero when u_f is vertical, so the candidate
+is the frontier itself) and z clipped into the mission's altitude band. The first candidate
+that lies in the crop, in a FREE voxel, with no OCCUPIED voxel centre within ``clearance``
+(m) is the viewpoint; frontiers without one get none. Yaw (rad, ENU, from +x, CCW) points
+along h_f towards the unknown (0 when h_f is zero).
+
+Inputs are a dense crop of the map (``origin`` (3,) world min corner, ``states`` (X, Y, Z)
+int8 with UNKNOWN = 0, FREE = 1, OCCUPIED = 2, ``voxel`` m), as ``VoxelMap.dense`` returns.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+FREE, OCCUPIED = 1, 2
+
+
+@dataclass(frozen=True)
+class Viewpoints:
+    """Viewpoints: ``positions`` (N, 3) world ENU m, ``yaws`` (N,) rad, ``frontier_index``
+    (N,) the frontier (row of the input) each one belongs to."""
+
+    positions: np.ndarray
+    yaws: np.ndarray
+    frontier_index: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+
+def _ball_offsets(radius_vox: float) -> np.ndarray:
+    """Integer offsets (K, 3) of voxel centres within ``radius_vox`` voxels of the origin."""
+    r = int(np.floor(radius_vox))
+    g = np.arange(-r, r + 1)
+    off = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    return off[np.sum(off**2, axis=1) <= radius_vox**2]
+
+
+def generate_viewpoints(
+    origin: np.ndarray,
+    states: np.ndarray,
+    voxel: float,
+    frontiers: np.ndarray,
+    unknown_dirs: np.ndarray,
+    clearance: float,
+    altitude: tuple[float, float],
+    offsets: tuple[float, ...] = (1.0, 0.6, 1.5, 2.0, 0.3),
+) -> Viewpoints:
+    """Viewpoints for frontier centres (F, 3) with unknown directions (F, 3) (see module doc).
+
+    ``clearance``: drone radius plus margin, m. ``altitude``: (min, max) world z, m.
+    """
+    origin = np.asarray(origin, dtype=float).reshape(3)
+    c = np.asarray(frontiers, dtype=float).reshape(-1, 3)
+    u = np.asarray(unknown_dirs, dtype=float).reshape(-1, 3)
+    if u.shape != c.shape:
+        raise ValueError(f"unknown_dirs must have shape {c.shape}, got {u.shape}")
+    for name, arr in (("frontiers", c), ("unknown_dirs", u)):
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} contains NaN or inf")
+    h = u.copy()
+    h[:, 2] = 0.0
+    norm = np.linalg.norm(h, axis=1, keepdims=True)
+    h = np.divide(h, norm, out=np.zeros_like(h), where=norm > 1e-9)
+    d = np.asarray(offsets, dtype=float)
+    cand = c[:, None, :] - d[None, :, None] * h[:, None, :]  # (F, C, 3)
+    cand[..., 2] = np.clip(cand[..., 2], altitude[0], altitude[1])
+
+    shape = np.array(states.shape)
+    idx = np.floor((cand - origin) / voxel).astype(np.intp)
+    inside = np.all((idx >= 0) & (idx < shape), axis=2)
+    idx_c = np.where(inside[..., None], idx, 0)
+    ok = inside & (states[idx_c[..., 0], idx_c[..., 1], idx_c[..., 2]] == FREE)
+    ball = _ball_offsets(clearance / voxel)
+    # clearance: gather the states of every voxel in the ball around each candidate
+    near = idx_c[:, :, None, :] + ball[None, None]
+    near_in = np.all((near >= 0) & (near < shape), axis=3)
+    near = np.where(near_in[..., None], near, 0)
+    hit = (states[near[..., 0], near[..., 1], near[..., 2]] == OCCUPIED) & near_in
+    ok &= ~hit.any(axis=2)
+
+    has = ok.any(axis=1)
+    first = np.argmax(ok, axis=1)
+    rows = np.flatnonzero(has)
+    pos = cand[rows, first[rows]]
+    yaw = np.arctan2(h[rows, 1], h[rows, 0])
+    return Viewpoints(positions=pos, yaws=yaw, frontier_index=rows)
