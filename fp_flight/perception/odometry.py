@@ -1,0 +1,220 @@
+"""LiDAR odometry with KISS-ICP, guarded against divergence, in the world frame.
+
+Frames: everything here is the *sensor* frame (x forward, y left, z up, metres) and the
+world frame (ENU). ``pose_world`` is world-from-sensor (4, 4). KISS-ICP tracks the sensor
+from its first scan (odometry frame = sensor frame at the first scan's reference time), and
+``pose_world = T_world_sensor_start @ T_odom_sensor``.
+
+Body poses: if the agent knows body poses and the sensor extrinsic ``T_body_sensor``
+(body-from-sensor; e.g. a LiDAR pitched down to keep the ground, and so height, observable),
+start the odometry with ``sensor_pose_from_body(T_world_body_start, T_body_sensor)`` and read
+body poses back with ``body_pose_from_sensor(result.pose_world, T_body_sensor)``.
+
+Time: KISS-ICP deskews every point to the middle of the sweep (normalised time 0.5). Times
+are normalised as ``times / scan_period_s`` clipped to [0, 1], so ``result.stamp_ns``, the
+time the pose refers to, is ``scan.stamp_ns + scan_period_s / 2``.
+
+Divergence: a scan with too few valid points, a non-finite registration, or a motion
+implying more than ``max_speed`` / ``max_turn_rate`` gives ``ok=False`` with a reason; such a
+scan does not update KISS-ICP's local map or its threshold, the pose is predicted with the
+constant-velocity model instead, and the caller should not map it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from kiss_icp.config import KISSConfig
+from kiss_icp.kiss_icp import KissICP
+
+from fp_flight.perception.filters import FilterCounts, filter_scan
+from fp_flight.perception.scan import Scan
+
+
+@dataclass(frozen=True)
+class OdometryConfig:
+    """KISS-ICP settings for the sensor plus divergence limits.
+
+    ``max_range``/``min_range`` m; ``voxel_size`` m (KISS-ICP local map voxel);
+    ``max_points_per_voxel`` and ``convergence_criterion`` tuned for ~20k-point scans
+    (about 3x faster than KISS-ICP's defaults at the same accuracy); ``scan_period_s`` the
+    sweep duration; ``max_speed`` m/s and ``max_turn_rate`` rad/s beyond which a registered
+    motion is a divergence; ``min_points`` valid points needed to register;
+    ``max_threads`` KISS-ICP threads (1 = one core).
+    """
+
+    max_range: float = 10.0
+    min_range: float = 0.3
+    voxel_size: float = 0.5
+    deskew: bool = True
+    max_points_per_voxel: int = 10
+    convergence_criterion: float = 1e-3
+    max_num_iterations: int = 500
+    scan_period_s: float = 0.1
+    max_speed: float = 5.0
+    max_turn_rate: float = 3.0
+    min_points: int = 200
+    max_threads: int = 1
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.min_range < self.max_range:
+            raise ValueError("OdometryConfig needs 0 <= min_range < max_range")
+        if self.voxel_size <= 0 or self.scan_period_s <= 0:
+            raise ValueError("OdometryConfig voxel_size and scan_period_s must be positive")
+
+    def kiss_config(self) -> KISSConfig:
+        """The KISS-ICP configuration object for these settings."""
+        cfg = KISSConfig()
+        cfg.data.max_range = self.max_range
+        cfg.data.min_range = self.min_range
+        cfg.data.deskew = self.deskew
+        cfg.mapping.voxel_size = self.voxel_size
+        cfg.mapping.max_points_per_voxel = self.max_points_per_voxel
+        cfg.registration.convergence_criterion = self.convergence_criterion
+        cfg.registration.max_num_iterations = self.max_num_iterations
+        cfg.registration.max_num_threads = self.max_threads
+        return cfg
+
+
+@dataclass(frozen=True)
+class OdometryResult:
+    """One registered scan.
+
+    ``pose_world`` (4, 4) world-from-sensor at ``stamp_ns`` (mid-sweep); ``ok`` False when
+    the scan was rejected (``reason`` says why; the pose is then a constant-velocity
+    prediction). ``points_world`` (N, 3): the scan's points for mapping, in the world frame
+    (deskewed in-range points, then beyond-range points, which carve free space up to max
+    range); empty when not ok. ``n_points`` points registered; ``ms`` wall time of
+    :meth:`LidarOdometry.register`; ``counts`` the input filter's tally.
+    """
+
+    pose_world: np.ndarray
+    ok: bool
+    reason: str | None
+    n_points: int
+    ms: float
+    stamp_ns: int
+    points_world: np.ndarray = field(repr=False)
+    counts: FilterCounts | None = None
+
+    @property
+    def origin_world(self) -> np.ndarray:
+        """(3,) the sensor's position in the world frame (the rays' origin)."""
+        return self.pose_world[:3, 3].copy()
+
+
+class LidarOdometry:
+    """KISS-ICP odometry of one sensor; ``T_world_sensor_start`` (4, 4) is world-from-sensor
+    at the first scan (from the mission's start pose and the sensor extrinsic)."""
+
+    def __init__(self, config: OdometryConfig, T_world_sensor_start: np.ndarray) -> None:
+        self.config = config
+        self.T_world_start = _checked_pose(T_world_sensor_start)
+        self._kiss = KissICP(config.kiss_config())
+        self._last_stamp_ns: int | None = None
+        self.n_rejected = 0
+        self.n_registered = 0
+
+    @property
+    def pose_world(self) -> np.ndarray:
+        """(4, 4) latest world-from-sensor estimate."""
+        return self.T_world_start @ self._kiss.last_pose
+
+    def register(self, scan: Scan) -> OdometryResult:
+        """Register one scan (sensor frame, per-point times in s since ``scan.stamp_ns``)."""
+        t0 = time.perf_counter()
+        cfg = self.config
+        stamp = int(scan.stamp_ns + cfg.scan_period_s * 0.5e9)
+        clean, counts = filter_scan(scan.points, scan.times, cfg.min_range, cfg.max_range)
+        kiss = self._kiss
+        prediction = kiss.last_pose @ kiss.last_delta
+        if len(clean) < cfg.min_points:
+            return self._reject(prediction, stamp, f"too few points ({len(clean)})", counts, t0)
+        if self._last_stamp_ns is not None and stamp <= self._last_stamp_ns:
+            return self._reject(kiss.last_pose, stamp, "scan older than the last", counts, t0)
+        norm_t = np.clip(clean.times / cfg.scan_period_s, 0.0, 1.0)
+        frame = kiss.preprocessor.preprocess(clean.points, norm_t, kiss.last_delta)
+        source, frame_down = kiss.voxelize(frame)
+        sigma = kiss.adaptive_threshold.get_threshold()
+        new_pose = kiss.registration.align_points_to_map(
+            points=source,
+            voxel_map=kiss.local_map,
+            initial_guess=prediction,
+            max_correspondance_distance=3 * sigma,
+            kernel=sigma,
+        )
+        new_pose = np.asarray(new_pose, np.float64)
+        reason = self._implausible(new_pose, stamp)
+        if reason is not None:
+            return self._reject(prediction, stamp, reason, counts, t0)
+        kiss.adaptive_threshold.update_model_deviation(np.linalg.inv(prediction) @ new_pose)
+        kiss.local_map.update(frame_down, new_pose)
+        kiss.last_delta = np.linalg.inv(kiss.last_pose) @ new_pose
+        kiss.last_pose = new_pose
+        self._last_stamp_ns = stamp
+        self.n_registered += 1
+        pose_world = self.T_world_start @ new_pose
+        mapped = np.vstack([frame, clean.beyond]) if len(clean.beyond) else frame
+        points_world = mapped @ pose_world[:3, :3].T + pose_world[:3, 3]
+        return OdometryResult(
+            pose_world, True, None, int(source.shape[0]), _ms(t0), stamp, points_world, counts
+        )
+
+    def _implausible(self, new_pose: np.ndarray, stamp: int) -> str | None:
+        if not np.all(np.isfinite(new_pose)):
+            return "registration failed (non-finite pose)"
+        if self._last_stamp_ns is None:
+            return None
+        dt = max((stamp - self._last_stamp_ns) * 1e-9, 1e-3)
+        delta = np.linalg.inv(self._kiss.last_pose) @ new_pose
+        speed = float(np.linalg.norm(delta[:3, 3])) / dt
+        cos = np.clip((np.trace(delta[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)
+        turn = float(np.arccos(cos)) / dt
+        if speed > self.config.max_speed:
+            return f"jump: {speed:.1f} m/s > {self.config.max_speed} m/s"
+        if turn > self.config.max_turn_rate:
+            return f"jump: {turn:.2f} rad/s > {self.config.max_turn_rate} rad/s"
+        return None
+
+    def _reject(
+        self, pose_odom: np.ndarray, stamp: int, reason: str, counts: FilterCounts, t0: float
+    ) -> OdometryResult:
+        """Dead-reckon with the constant-velocity model; KISS-ICP's map stays untouched."""
+        kiss = self._kiss
+        if self._last_stamp_ns is not None and stamp > self._last_stamp_ns:
+            kiss.last_pose = pose_odom
+            self._last_stamp_ns = stamp
+        self.n_rejected += 1
+        return OdometryResult(
+            self.T_world_start @ kiss.last_pose,
+            False,
+            reason,
+            0,
+            _ms(t0),
+            stamp,
+            np.zeros((0, 3)),
+            counts,
+        )
+
+
+def sensor_pose_from_body(T_world_body: np.ndarray, T_body_sensor: np.ndarray) -> np.ndarray:
+    """World-from-sensor (4, 4) from world-from-body and the body-from-sensor extrinsic."""
+    return _checked_pose(T_world_body) @ _checked_pose(T_body_sensor)
+
+
+def body_pose_from_sensor(T_world_sensor: np.ndarray, T_body_sensor: np.ndarray) -> np.ndarray:
+    """World-from-body (4, 4) from world-from-sensor and the body-from-sensor extrinsic."""
+    return _checked_pose(T_world_sensor) @ np.linalg.inv(_checked_pose(T_body_sensor))
+
+
+def _checked_pose(T: np.ndarray) -> np.ndarray:
+    T = np.asarray(T, np.float64)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ValueError("a pose must be a finite (4, 4) matrix")
+    return T.copy()
+
+
+def _ms(t0: float) -> float:
+    return (time.perf_counter() - t0) * 1e3
