@@ -199,5 +199,7 @@ def write_synthetic_log(path: str | Path, cfg: SyntheticFlight = SyntheticFlight
                     "team": cover, "per_drone": [cover / cfg.drones * 1.3] * cfg.drones},
                     t_ns)
             if k % (10 * TICK_HZ) == 0:
-                log.text(t_ns, "info", "mission", f"t={t:.0f}s coverage {cover:.2f}", drone=0)
+                for i in range(cfg.drones):
+                    log.text(t_ns, "info", "agent", f"uav{i} t={t:.0f}s coverage {cover:.2f}",
+                             drone=i)
     return log.close()

@@ -22,13 +22,26 @@ from fp_flight.mission import MissionError, mission_from_dict
 _SKIP = {"scan", "frontiers", "viewpoints", "target", "path", "tf", "events"}
 
 
-def _arr(rows: list[Any], width: int) -> np.ndarray:
-    """Rows of numbers to a float (N, width) array; None -> NaN."""
-    if not rows:
-        return np.zeros((0, width))
-    a = np.array(rows, dtype=object).reshape(len(rows), width)
-    a[a == None] = np.nan  # noqa: E711 - elementwise test for JSON null
-    return a.astype(float)
+def _num(v: Any) -> float:
+    """A JSON number (or null -> NaN) as float; ``ValueError`` for anything else."""
+    if v is None:
+        return math.nan
+    if isinstance(v, int | float):
+        return float(v)
+    raise ValueError(f"not a number: {v!r}")
+
+
+def _vec(v: Any) -> tuple[float, float, float]:
+    """A JSON 3-vector as floats; ``ValueError`` unless it is a list of 3 numbers."""
+    if not isinstance(v, list) or len(v) != 3:
+        raise ValueError(f"not a 3-vector: {v!r}")
+    return _num(v[0]), _num(v[1]), _num(v[2])
+
+
+def _arr(rows: list[tuple[float, ...]], width: int) -> np.ndarray:
+    """Rows of floats to an (N, width) array."""
+    return np.array(rows, dtype=float).reshape(len(rows), width) if rows else \
+        np.zeros((0, width))
 
 
 @dataclass
@@ -113,12 +126,17 @@ def _effective(weights: list[Any]) -> float:
 def _limits(mission_msg: dict[str, Any] | None, meta: dict[str, str]) -> Limits:
     if mission_msg:
         lim = Limits(source="/mission")
-        for key in ("v_max", "a_max", "min_separation", "coverage_target", "planner", "fp"):
-            if mission_msg.get(key) is not None:
-                setattr(lim, key, mission_msg[key])
-        for key in ("bounds_min", "bounds_max"):
-            if mission_msg.get(key):
-                setattr(lim, key, tuple(float(v) for v in mission_msg[key]))
+        try:
+            for key in ("v_max", "a_max", "min_separation", "coverage_target"):
+                if mission_msg.get(key) is not None:
+                    setattr(lim, key, _num(mission_msg[key]))
+            for key in ("bounds_min", "bounds_max"):
+                if mission_msg.get(key):
+                    setattr(lim, key, _vec(mission_msg[key]))
+        except (ValueError, TypeError):
+            return Limits(source="defaults (unreadable /mission)")
+        lim.planner = str(mission_msg.get("planner", ""))
+        lim.fp = bool(mission_msg["fp"]) if "fp" in mission_msg else None
         return lim
     text = meta.get("mission", "")
     if text:
@@ -176,28 +194,31 @@ def load_flight(path: str | Path) -> Flight:
             msg = json.loads(m.data)
             if leaf in ("pose", "truth"):
                 p = msg["pose"]["position"]
-                rows[(i, leaf)].append((t, p["x"], p["y"], p["z"]))
+                rows[(i, leaf)].append((t, _num(p["x"]), _num(p["y"]), _num(p["z"])))
             elif leaf == "state":
-                rows[(i, "state")].append((t, *msg["position"], *msg["velocity"]))
+                rows[(i, "state")].append((t, *_vec(msg["position"]), *_vec(msg["velocity"])))
                 mode = str(msg.get("mode", ""))
                 if not modes[i] or modes[i][-1][1] != mode:
                     modes[i].append((t, mode))
             elif leaf == "setpoint":
-                rows[(i, "setpoint")].append((t, *msg["velocity"], bool(msg.get("limited"))))
+                rows[(i, "setpoint")].append((t, *_vec(msg["velocity"]),
+                                              float(bool(msg.get("limited")))))
             elif leaf == "map_stats":
-                rows[(i, "cov")].append((t, msg.get("coverage_estimate")))
+                rows[(i, "cov")].append((t, _num(msg.get("coverage_estimate"))))
             elif leaf == "fp":
-                rows[(i, "fp")].append((t, msg.get("latency_ms"), msg.get("n_components"),
+                rows[(i, "fp")].append((t, _num(msg.get("latency_ms")),
+                                        _num(msg.get("n_components")),
                                         _effective(msg.get("weights") or []),
-                                        msg.get("n_viewpoints")))
+                                        _num(msg.get("n_viewpoints"))))
             elif leaf == "comms":
                 rows[(i, "comms:" + str(msg.get("peer", "?")))].append(
-                    (t, msg["bytes_tx"], msg["bytes_rx"], msg["packets_tx"],
-                     msg["packets_rx"], msg["dropped"]))
+                    (t, *(_num(msg[k]) for k in ("bytes_tx", "bytes_rx", "packets_tx",
+                                                 "packets_rx", "dropped"))))
             elif leaf in ("mavlink/tx", "mavlink/rx") and i is not None:
                 mav[i][f"{leaf[-2:]} {msg.get('name', '?')}"] += 1
             elif m.topic == topics.TRUTH_COVERAGE:
-                cov_rows.append((t, msg.get("team"), msg.get("per_drone") or []))
+                cov_rows.append((t, _num(msg.get("team")),
+                                 [_num(v) for v in msg.get("per_drone") or []]))
             elif m.topic == topics.LOG:
                 logs.append((t, int(msg.get("level", 0)), str(msg.get("name", "")),
                              str(msg.get("message", ""))))
@@ -207,12 +228,15 @@ def load_flight(path: str | Path) -> Flight:
             bad += 1
     meta = reader.metadata.get("fp-flight", {})
     limits = _limits(mission_msg, meta)
-    n_team = int(mission_msg["team_size"]) if mission_msg and mission_msg.get(
-        "team_size") else 0
-    indices = sorted({i for (i, _k) in rows if i is not None} | set(scans) | set(range(n_team)))
+    try:
+        n_team = min(int((mission_msg or {}).get("team_size") or 0), 64)
+    except (TypeError, ValueError):
+        n_team = 0
+    indices = sorted({i for (i, _k) in rows if i is not None} | set(scans) | set(last_map)
+                     | set(resp) | set(mav) | set(range(n_team)))
     drones = {i: _drone(i, rows, modes.get(i, []), t_end * 1e-9) for i in indices}
     for i, frames in resp.items():
-        if i in drones and frames:
+        if frames:
             t, data = frames[len(frames) // 2]
             try:
                 drones[i].responsibility = json.loads(data)
@@ -238,10 +262,10 @@ def _coverage(rows: list[Any], n: int) -> tuple[np.ndarray, np.ndarray, np.ndarr
     if not rows:
         return np.zeros(0), np.zeros(0), np.zeros((0, n))
     t = np.array([r[0] for r in rows])
-    team = _arr([[r[1]] for r in rows], 1)[:, 0]
+    team = np.array([r[1] for r in rows], dtype=float)
     per = np.full((len(rows), n), np.nan)
     for k, r in enumerate(rows):
-        vals = [np.nan if v is None else float(v) for v in r[2]][:n]
+        vals = r[2][:n]
         per[k, :len(vals)] = vals
     order = np.argsort(t, kind="stable")
     return t[order], team[order], per[order]
