@@ -1,0 +1,95 @@
+"""A depth camera (FAME-like setups) emulated by ray casting with Open3D.
+
+Pinhole, ``fov_h`` x ``fov_v`` (default 80 x 60 deg), ``width`` x ``height`` pixels,
+global shutter. Camera frame: x forward (the optical axis), y left, z up, like the body.
+Pixel (u, v) (u to the right, v down, centres at +0.5) looks along
+``(1, -(u + 0.5 - w/2) / fx, -(v + 0.5 - h/2) / fy)`` with ``fx = (w/2) / tan(fov_h/2)``.
+Returns have depth (x) within ``[min_range, range]``; Gaussian noise ``noise`` (m) on
+the depth, scaled by ``(depth / 1 m)^2`` if ``quadratic_noise`` (stereo-like); each
+pixel dropped with probability ``dropout``. Never NaN. ``scan`` has the LiDAR's
+signature; all pixels are exposed at the start pose, so every time is 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import open3d as o3d
+
+from emulator.sensors.poses import check_pose
+
+
+@dataclass(frozen=True)
+class DepthConfig:
+    """Depth camera. Angles in degrees, distances in metres, rate in Hz."""
+
+    width: int = 160
+    height: int = 120
+    fov_h: float = 80.0
+    fov_v: float = 60.0
+    rate: float = 10.0
+    range: float = 10.0
+    min_range: float = 0.3
+    noise: float = 0.02
+    quadratic_noise: bool = False
+    dropout: float = 0.0
+    seed: int = 0
+    threads: int = 1
+
+    def __post_init__(self) -> None:
+        if self.width < 1 or self.height < 1:
+            raise ValueError("DepthConfig: width and height must be >= 1")
+        if not (0 < self.fov_h < 180 and 0 < self.fov_v < 180):
+            raise ValueError("DepthConfig: fov_h and fov_v must lie in (0, 180) deg")
+        if not (0 <= self.min_range < self.range and self.rate > 0):
+            raise ValueError("DepthConfig: 0 <= min_range < range and rate > 0 required")
+        if not (0.0 <= self.dropout < 1.0 and self.noise >= 0.0):
+            raise ValueError("DepthConfig: 0 <= dropout < 1 and noise >= 0 required")
+
+
+@dataclass
+class DepthCamera:
+    """Renders one depth frame per :meth:`scan` call into a ``RaycastingScene``."""
+
+    config: DepthConfig
+    scene: o3d.t.geometry.RaycastingScene
+    _rays: np.ndarray = field(init=False, repr=False)
+    _rng: np.random.Generator = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        c = self.config
+        fx = (c.width / 2) / np.tan(np.radians(c.fov_h) / 2)
+        fy = (c.height / 2) / np.tan(np.radians(c.fov_v) / 2)
+        u, v = np.meshgrid(np.arange(c.width) + 0.5, np.arange(c.height) + 0.5)
+        rays = np.column_stack([
+            np.ones(u.size), -(u.ravel() - c.width / 2) / fx, -(v.ravel() - c.height / 2) / fy
+        ])
+        self._rays = rays  # x component 1: a ray's parameter is the depth
+        self._rng = np.random.default_rng([c.seed, 5])
+
+    def scan(
+        self, pose_start: np.ndarray, pose_end: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One frame from the world-from-camera pose ``pose_start`` (4x4; ``pose_end`` is
+        accepted for the LiDAR's signature and ignored). Returns points (M, 3) float32 in
+        the camera frame, row-major pixel order, and times (M,) float32 zeros."""
+        c = self.config
+        pose = check_pose(pose_start, "pose_start")
+        if pose_end is not None:
+            check_pose(pose_end, "pose_end")
+        dirs = self._rays @ pose[:3, :3].T
+        origins = np.broadcast_to(pose[:3, 3], dirs.shape)
+        rays = np.hstack([origins, dirs]).astype(np.float32)
+        depth = self.scene.cast_rays(o3d.core.Tensor(rays), nthreads=c.threads)["t_hit"]
+        depth = depth.numpy().astype(np.float64)
+        keep = np.isfinite(depth) & (depth <= c.range)
+        if c.dropout > 0.0:
+            keep &= self._rng.random(len(depth)) >= c.dropout
+        rays_c, depth = self._rays[keep], depth[keep]
+        if c.noise > 0.0:
+            scale = (depth / 1.0) ** 2 if c.quadratic_noise else 1.0
+            depth = depth + self._rng.normal(0.0, c.noise, len(depth)) * scale
+        ok = (depth >= c.min_range) & (depth <= c.range)
+        pts = rays_c[ok] * depth[ok, None]
+        return pts.astype(np.float32), np.zeros(len(pts), np.float32)

@@ -1,0 +1,466 @@
+"""Where the onboard pipeline gets its scans: the ``ScanSource`` interface.
+
+A source is polled from the agent loop: ``poll()`` never blocks and returns the scans
+that have arrived since the last call (oldest first, as :class:`Scan`, sensor frame,
+per-point times); ``close()`` releases it; ``stats`` counts what was received and what
+was dropped. Sources never raise on bad bytes: they drop and count.
+
+Implementations:
+
+- :class:`UdpScanSource` (``udp://HOST:PORT``): receives the UDP scan format specified in
+  the docstring of ``emulator/sensors/stream.py`` (36-byte header: magic ``FPSC``,
+  version 1, drone id, sequence, chunk index/count, stamp_ns, point count, first point,
+  CRC-32; then x, y, z, t float32 per point). Drone ``i``'s scans arrive on port
+  ``7400 + i``. This module re-implements the decoder from that spec; it does not
+  import the emulator. A background thread drains the socket (4 MiB receive buffer),
+  so bursts of a 20,000-point scan (6 datagrams of 60 kB) are not lost while the agent
+  is busy; reassembled scans queue (bounded) until ``poll()``.
+- :class:`QueueScanSource`: in-process; the lockstep harness ``push``-es ``Scan`` objects.
+- :class:`McapScanSource` (``mcap://PATH?drone=I``): replays ``/uav{I}/scan`` messages
+  (``foxglove.PointCloud`` JSON, frame ``uav{I}/lidar``, packed float32 fields x, y, z,
+  t; ``data`` base64) from a log; paced by a clock when given one, else one scan per
+  ``poll()``.
+
+:func:`open_scan_source` picks one from a URL (the ``fp-flight fly --lidar URL`` flag).
+
+A real LiDAR plugs in in one of two ways. (1) A bridge process next to the vendor
+driver (e.g. a ROS node subscribed to the Livox driver's point cloud, or a program on
+Livox-SDK2) publishes every sweep in the UDP format above to 127.0.0.1:7400+i, points
+in the LiDAR frame with per-point time offsets, already rotated by the mount extrinsic
+if the agent expects body-aligned points; the agent is then run with
+``--lidar udp://127.0.0.1:7400``. (2) A ``ScanSource`` subclass in-process that wraps a
+driver's Python bindings and returns ``Scan`` objects from ``poll()``.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import collections
+import json
+import socket
+import struct
+import threading
+import zlib
+from abc import ABC, abstractmethod
+from collections.abc import Iterator
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from urllib.parse import parse_qs, urlparse
+
+import numpy as np
+from mcap.reader import NonSeekingReader
+
+from fp_flight.clock import Clock
+from fp_flight.errors import BadInput
+from fp_flight.perception.scan import Scan
+
+MAGIC = b"FPSC"
+VERSION = 1
+SCAN_PORT_BASE = 7400
+_HEADER = struct.Struct("<4sBBHIHHqIII")
+_POINT = 16
+_MAX_POINTS = 1 << 24
+_FLOAT32 = 7
+_FLOAT64 = 8
+
+
+@dataclass
+class ScanSourceStats:
+    """Counters of a source. ``scans``: delivered; ``datagrams``: received (UDP);
+    the rest are dropped: ``corrupt`` (bad CRC, sizes, inconsistent chunks, undecodable
+    log messages), ``foreign`` (not this format or another drone), ``duplicate``,
+    ``late`` (chunks of a scan already delivered or given up), ``incomplete`` (scans
+    given up with chunks missing), ``overflow`` (scans dropped because the queue was
+    full), ``nonfinite_points`` (NaN/inf points removed from delivered scans)."""
+
+    scans: int = 0
+    datagrams: int = 0
+    corrupt: int = 0
+    foreign: int = 0
+    duplicate: int = 0
+    late: int = 0
+    incomplete: int = 0
+    overflow: int = 0
+    nonfinite_points: int = 0
+
+    @property
+    def dropped(self) -> int:
+        """Datagrams/messages/scans dropped for any reason (not counting NaN points)."""
+        return (
+            self.corrupt
+            + self.foreign
+            + self.duplicate
+            + self.late
+            + self.incomplete
+            + self.overflow
+        )
+
+
+def _finite_scan(stats: ScanSourceStats, stamp_ns: int, xyzt: np.ndarray, drone: int) -> Scan:
+    """A Scan from (N, 4) x, y, z, t float32, non-finite rows removed and counted."""
+    ok = np.isfinite(xyzt).all(axis=1)
+    bad = int(ok.size - np.count_nonzero(ok))
+    if bad:
+        stats.nonfinite_points += bad
+        xyzt = xyzt[ok]
+    return Scan(
+        stamp_ns=int(stamp_ns),
+        points=np.ascontiguousarray(xyzt[:, :3], dtype=np.float32),
+        times=np.ascontiguousarray(xyzt[:, 3], dtype=np.float32),
+        sensor_id=int(drone),
+    )
+
+
+class ScanSource(ABC):
+    """The interface the agent reads scans from (module doc)."""
+
+    def __init__(self) -> None:
+        self._stats = ScanSourceStats()
+        self._lock = threading.Lock()
+
+    @abstractmethod
+    def poll(self) -> list[Scan]:
+        """Scans arrived since the last call, oldest first; never blocks."""
+
+    def close(self) -> None:  # noqa: B027 - optional hook, most sources hold nothing
+        """Release sockets/files; polling afterwards returns nothing."""
+
+    @property
+    def stats(self) -> ScanSourceStats:
+        """A snapshot of the counters."""
+        with self._lock:
+            return replace(self._stats)
+
+    def __enter__(self) -> ScanSource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class QueueScanSource(ScanSource):
+    """In-process source: the harness calls :meth:`push`; ``maxlen`` bounds the queue
+    (the oldest scans are dropped and counted as ``overflow``)."""
+
+    def __init__(self, maxlen: int = 64) -> None:
+        super().__init__()
+        self._queue: collections.deque[Scan] = collections.deque()
+        self._maxlen = int(maxlen)
+
+    def push(self, scan: Scan) -> None:
+        with self._lock:
+            if len(self._queue) >= self._maxlen:
+                self._queue.popleft()
+                self._stats.overflow += 1
+            self._queue.append(scan)
+
+    def poll(self) -> list[Scan]:
+        with self._lock:
+            out = list(self._queue)
+            self._queue.clear()
+            self._stats.scans += len(out)
+        return out
+
+
+@dataclass
+class _Partial:
+    count: int
+    stamp_ns: int
+    total: int
+    chunks: dict[int, tuple[int, bytes]] = field(default_factory=dict)
+
+
+class ScanAssembler:
+    """Reassembles scans from datagrams of the UDP format (module doc), counting every
+    drop in ``stats``; ``drone`` (if not None) is the only drone id accepted."""
+
+    def __init__(
+        self, stats: ScanSourceStats, drone: int | None = None, max_pending: int = 4
+    ) -> None:
+        self.stats = stats
+        self.drone = drone
+        self.max_pending = max_pending
+        self._pending: dict[tuple[int, int], _Partial] = {}
+        self._newest: dict[int, int] = {}  # drone -> newest sequence delivered or dropped
+
+    def _behind(self, drone: int, seq: int) -> int | None:
+        """How many sequence numbers ``seq`` lies behind the newest settled scan of
+        ``drone`` (modulo 2^32), or None before the first one."""
+        newest = self._newest.get(drone)
+        return None if newest is None else (newest - seq) & 0xFFFFFFFF
+
+    def _settle(self, drone: int, seq: int) -> None:
+        """``seq`` of ``drone`` is done: give up older partial scans of that drone."""
+        self._newest[drone] = seq
+        for key in [k for k in self._pending if k[0] == drone]:
+            if 0 < (seq - key[1]) & 0xFFFFFFFF < 1 << 31:
+                self._pending.pop(key)
+                self.stats.incomplete += 1
+
+    def feed(self, data: bytes) -> Scan | None:
+        """One datagram in; a completed scan out (or None)."""
+        self.stats.datagrams += 1
+        if len(data) < _HEADER.size or data[:4] != MAGIC:
+            self.stats.foreign += 1
+            return None
+        magic, version, _flags, drone, seq, index, count, stamp, total, first, crc = (
+            _HEADER.unpack_from(data)
+        )
+        if version != VERSION or (self.drone is not None and drone != self.drone):
+            self.stats.foreign += 1
+            return None
+        body = data[_HEADER.size :]
+        head0 = _HEADER.pack(
+            magic, version, _flags, drone, seq, index, count, stamp, total, first, 0
+        )
+        n = len(body) // _POINT
+        if (
+            len(body) % _POINT
+            or zlib.crc32(body, zlib.crc32(head0)) != crc
+            or count < 1
+            or index >= count
+            or total > _MAX_POINTS
+            or first + n > total
+        ):
+            self.stats.corrupt += 1
+            return None
+        behind = self._behind(drone, seq)
+        if behind is not None and behind < 1 << 16:
+            self.stats.late += 1
+            return None
+        if behind is not None and behind < 1 << 31:  # far behind: the sender restarted
+            self._newest.pop(drone)
+        key = (drone, seq)
+        part = self._pending.get(key)
+        if part is None:
+            part = self._pending[key] = _Partial(count, stamp, total)
+            self._evict(drone, seq)
+        elif (part.count, part.stamp_ns, part.total) != (count, stamp, total):
+            self.stats.corrupt += 1
+            return None
+        if index in part.chunks:
+            self.stats.duplicate += 1
+            return None
+        part.chunks[index] = (first, body)
+        if len(part.chunks) < count:
+            return None
+        del self._pending[key]
+        firsts = sorted(part.chunks.values())
+        pos = 0
+        for f, b in firsts:
+            if f != pos:
+                break
+            pos += len(b) // _POINT
+        if pos != total:
+            self.stats.corrupt += 1
+            self._settle(drone, seq)
+            return None
+        self._settle(drone, seq)
+        raw = b"".join(b for _, b in firsts)
+        xyzt = np.frombuffer(raw, dtype="<f4").reshape(-1, 4)
+        self.stats.scans += 1
+        return _finite_scan(self.stats, stamp, xyzt, drone)
+
+    def _evict(self, drone: int, seq: int) -> None:
+        """Keep at most ``max_pending`` partial scans of ``drone``; drop the oldest."""
+        keys = [k for k in self._pending if k[0] == drone]
+        while len(keys) > self.max_pending:
+            oldest = max(keys, key=lambda k: (seq - k[1]) & 0xFFFFFFFF)
+            self._pending.pop(oldest)
+            keys.remove(oldest)
+            self.stats.incomplete += 1
+
+    def flush(self) -> None:
+        """Give up every partial scan (on close)."""
+        self.stats.incomplete += len(self._pending)
+        self._pending.clear()
+
+
+def _parse_hostport(url: str) -> tuple[str, int]:
+    u = urlparse(url)
+    if u.scheme != "udp" or u.port is None:
+        raise BadInput(f"scan source {url!r}: expected udp://HOST:PORT, e.g. udp://0.0.0.0:7400")
+    return u.hostname or "0.0.0.0", int(u.port)
+
+
+class UdpScanSource(ScanSource):
+    """Receives scans over UDP (module doc). ``address``: ``udp://HOST:PORT`` or
+    ``(host, port)``; port 0 binds an ephemeral port (see :attr:`port`). ``drone``:
+    accept only this drone id (others count as ``foreign``)."""
+
+    def __init__(
+        self,
+        address: str | tuple[str, int] = "udp://0.0.0.0:7400",
+        drone: int | None = None,
+        maxlen: int = 32,
+        rcvbuf: int = 1 << 22,
+    ) -> None:
+        super().__init__()
+        host, port = _parse_hostport(address) if isinstance(address, str) else address
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
+        try:
+            self._sock.bind((host, int(port)))
+        except OSError as err:
+            self._sock.close()
+            raise BadInput(f"scan source udp://{host}:{port}: cannot bind: {err}") from None
+        self._sock.settimeout(0.05)
+        self.port = int(self._sock.getsockname()[1])
+        self._assembler = ScanAssembler(self._stats, drone)
+        self._queue: collections.deque[Scan] = collections.deque()
+        self._maxlen = int(maxlen)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"scan-udp-{self.port}", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data = self._sock.recv(65536)
+            except TimeoutError:
+                continue
+            except OSError:
+                if self._stop.is_set():
+                    return
+                continue
+            with self._lock:
+                scan = self._assembler.feed(data)
+                if scan is not None:
+                    if len(self._queue) >= self._maxlen:
+                        self._queue.popleft()
+                        self._stats.overflow += 1
+                    self._queue.append(scan)
+
+    def poll(self) -> list[Scan]:
+        with self._lock:
+            out = list(self._queue)
+            self._queue.clear()
+        return out
+
+    def close(self) -> None:
+        if self._stop.is_set():
+            return
+        self._stop.set()
+        self._thread.join(timeout=1.0)
+        self._sock.close()
+        with self._lock:
+            self._assembler.flush()
+            self._queue.clear()
+
+
+def decode_point_cloud(message: dict) -> tuple[int, np.ndarray]:
+    """(stamp_ns, (N, 4) float32 x, y, z, t) of a ``foxglove.PointCloud`` JSON message
+    with float32/float64 fields x, y, z and optionally t (zeros when absent). Raises
+    ValueError/KeyError/TypeError on a malformed message."""
+    ts = message["timestamp"]
+    stamp = int(ts["sec"]) * 1_000_000_000 + int(ts["nsec"])
+    data = base64.b64decode(message["data"], validate=True)
+    stride = int(message["point_stride"])
+    if stride <= 0 or len(data) % stride:
+        raise ValueError(f"{len(data)} bytes do not divide by point_stride {stride}")
+    raw = np.frombuffer(data, np.uint8).reshape(-1, stride)
+    out = np.zeros((len(raw), 4), np.float32)
+    names = {"x": 0, "y": 1, "z": 2, "t": 3}
+    found = set()
+    for f in message["fields"]:
+        if f["name"] not in names:
+            continue
+        kind = {_FLOAT32: ("<f4", 4), _FLOAT64: ("<f8", 8)}.get(int(f["type"]))
+        off = int(f["offset"])
+        if kind is None or off < 0 or off + kind[1] > stride:
+            raise ValueError(f"field {f['name']!r}: unsupported type or offset")
+        col = np.ascontiguousarray(raw[:, off : off + kind[1]]).view(kind[0]).reshape(-1)
+        out[:, names[f["name"]]] = col
+        found.add(f["name"])
+    if not {"x", "y", "z"} <= found:
+        raise ValueError("point cloud lacks x, y or z")
+    return stamp, out
+
+
+class McapScanSource(ScanSource):
+    """Replays drone ``drone``'s ``/uav{drone}/scan`` messages from an MCAP log.
+
+    With a ``clock``, ``poll()`` returns the scans whose stamp is at or before
+    ``clock.now_ns()``; without one, the next scan per call. Undecodable messages are
+    counted ``corrupt``; a truncated log (e.g. from a killed run) ends the replay after
+    the last readable message and counts one ``corrupt``. ``exhausted`` tells the end.
+    Raises :class:`BadInput` if the file cannot be opened.
+    """
+
+    def __init__(self, path: str | Path, drone: int = 0, clock: Clock | None = None) -> None:
+        super().__init__()
+        self.path = Path(path)
+        self.drone = int(drone)
+        self.topic = f"/uav{self.drone}/scan"
+        self._clock = clock
+        try:
+            self._file = self.path.open("rb")
+        except OSError as err:
+            raise BadInput(f"{self.path}: cannot open log: {err.strerror}") from None
+        self._messages = self._iter()
+        self._next: Scan | None = None
+        self.exhausted = False
+
+    def _iter(self) -> Iterator[Scan]:
+        # linear read in file order: works on logs without a summary (killed runs)
+        reader = NonSeekingReader(self._file)
+        try:
+            for _schema, _channel, msg in reader.iter_messages(
+                topics=[self.topic], log_time_order=False
+            ):
+                try:
+                    stamp, xyzt = decode_point_cloud(json.loads(msg.data))
+                except (ValueError, KeyError, TypeError, binascii.Error):
+                    with self._lock:
+                        self._stats.corrupt += 1
+                    continue
+                with self._lock:
+                    self._stats.scans += 1
+                    scan = _finite_scan(self._stats, stamp, xyzt, self.drone)
+                yield scan
+        except Exception:  # noqa: BLE001 - any reader failure is a broken log, not a crash
+            with self._lock:
+                self._stats.corrupt += 1
+
+    def _peek(self) -> Scan | None:
+        if self._next is None and not self.exhausted:
+            self._next = next(self._messages, None)
+            if self._next is None:
+                self.exhausted = True
+        return self._next
+
+    def poll(self) -> list[Scan]:
+        out: list[Scan] = []
+        while (scan := self._peek()) is not None:
+            if self._clock is not None and scan.stamp_ns > self._clock.now_ns():
+                break
+            out.append(scan)
+            self._next = None
+            if self._clock is None:
+                break
+        return out
+
+    def close(self) -> None:
+        self.exhausted = True
+        self._next = None
+        self._file.close()
+
+
+def open_scan_source(url: str, clock: Clock | None = None) -> ScanSource:
+    """A source from a URL: ``udp://HOST:PORT[?drone=I]`` or ``mcap://PATH?drone=I``
+    (PATH relative or absolute). Raises :class:`BadInput` (one line) otherwise."""
+    u = urlparse(url)
+    query = parse_qs(u.query)
+    try:
+        drone = int(query["drone"][0]) if "drone" in query else None
+    except ValueError:
+        raise BadInput(f"scan source {url!r}: drone must be an integer") from None
+    if u.scheme == "udp":
+        return UdpScanSource(f"udp://{u.netloc}", drone=drone)
+    if u.scheme == "mcap":
+        path = u.netloc + u.path
+        if not path:
+            raise BadInput(f"scan source {url!r}: expected mcap://PATH?drone=I")
+        return McapScanSource(path, drone=drone or 0, clock=clock)
+    raise BadInput(f"scan source {url!r}: expected udp://HOST:PORT or mcap://PATH?drone=I")
