@@ -112,7 +112,12 @@ def plan_path(source: DenseMap | DenseCrop, start: np.ndarray, goal: np.ndarray,
     if raw is None:
         return None
     pts = np.vstack([start, raw[1:-1], goal]) if len(raw) > 1 else np.vstack([start, goal])
-    return shortcut(pts, cf.traversable, cf.origin, cf.voxel)
+    if coarsen == 1:
+        return shortcut(pts, cf.traversable, cf.origin, cf.voxel)
+    # shortcuts are checked at the map's own resolution (coarse cells are not conservative
+    # for clearance between cell centres)
+    fine = traversable_mask(crop.states, crop.voxel, clearance, allow_unknown)
+    return shortcut(pts, fine, crop.origin, crop.voxel)
 
 
 def path_blocked(source: DenseMap | DenseCrop, path: np.ndarray, clearance: float,
