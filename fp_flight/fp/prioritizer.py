@@ -12,10 +12,11 @@ Settings:
 * Fast setting (the default): the same model and equations with (1) a truncation bound that
   adapts to the effective component count (starts at ``initial_bound``, doubles and refits
   while fewer than ``spare`` prior-only components remain, never above N // 2), (2) warm
-  starts from the previous fit while the bound is unchanged, (3) at most ``warm_max_iter`` EM
-  iterations from a warm start, a convergence tolerance per viewpoint (``tol_per_point``)
-  instead of on the total lower bound, and a k-means++ seeding instead of a full k-means for
-  cold starts, (4) the (N, K) responsibilities for logging computed only when read.
+  starts from the previous fit while the bound is unchanged and the previous fit explains
+  the new viewpoints (else a cold fit: a warm one would not find a new blob), (3) at most
+  ``warm_max_iter`` EM iterations from a warm start, with a convergence tolerance per
+  viewpoint (``tol_per_point``) instead of on the total lower bound, (4) the (N, K)
+  responsibilities for logging computed only when read.
 
 Effective components: mixture weight >= ``min_weight`` and expected count N * alpha_k >=
 ``min_count`` (a component that only carries the Dirichlet prior has weight ~1/N). Only the
@@ -49,6 +50,7 @@ from fp_flight.fp.equations import (
 from fp_flight.fp.priorities import Priorities
 
 Clustering = Literal["dpgmm", "kmeans"]
+_CHI2_3DOF_999 = 16.266  # scipy.stats.chi2.ppf(0.999, 3)
 
 
 def check_inputs(
@@ -103,10 +105,14 @@ class FrontierPrioritizer:
         max_iter: EM iterations of a cold fit; ``warm_max_iter``: of a warm one.
         tol: EM convergence tolerance on the lower bound (scikit-learn's ``tol``; it is on the
             total lower bound, so it tightens with N).
-        tol_per_point: per-viewpoint tolerance: a fit stops when the lower bound changes by
-            less than max(tol, tol_per_point * N) (0 in the paper setting).
-        init_params: scikit-learn init for cold fits (``"k-means++"`` fast, ``"kmeans"`` paper).
+        tol_per_point: per-viewpoint tolerance of warm fits: they stop when the lower bound
+            changes by less than max(tol, tol_per_point * N) (cold fits use ``tol``: stopping
+            them early leaves blobs split between two components).
+        init_params: scikit-learn init of cold fits (``"kmeans"``, as in the paper setting:
+            ``"k-means++"`` alone is cheaper but often converges to merged blobs).
         min_weight, min_count: effective-component thresholds (see module docstring).
+        novelty_fraction: warm starts are skipped when more than this fraction of the
+            viewpoints lies outside every previous component (see ``_novel``).
         n_clusters: K of the K-means ablation (the largest DP-GMM count seen in the
             corresponding DP-GMM runs; see ``max_components_seen``).
     """
@@ -125,9 +131,10 @@ class FrontierPrioritizer:
         warm_max_iter: int = 30,
         tol: float = 1e-3,
         tol_per_point: float = 1e-4,
-        init_params: str = "k-means++",
+        init_params: str = "kmeans",
         min_weight: float = 0.01,
         min_count: float = 3.0,
+        novelty_fraction: float = 0.02,
         n_clusters: int | None = None,
     ) -> None:
         if clustering not in ("dpgmm", "kmeans"):
@@ -150,10 +157,12 @@ class FrontierPrioritizer:
         self.init_params = init_params
         self.min_weight = min_weight
         self.min_count = min_count
+        self.novelty_fraction = novelty_fraction
         self.n_clusters = n_clusters if n_clusters is not None else max_components
         self.max_components_seen = 0
         self._model: BayesianGaussianMixture | None = None
         self._bound: int = initial_bound
+        self._previous: tuple[np.ndarray, np.ndarray] | None = None
         self.last_fit_iterations = 0
 
     @classmethod
@@ -167,6 +176,7 @@ class FrontierPrioritizer:
     def reset(self) -> None:
         """Forget the previous fit (the next call starts cold)."""
         self._model = None
+        self._previous = None
         self._bound = self.initial_bound
 
     def prioritize(
@@ -233,6 +243,7 @@ class FrontierPrioritizer:
             model = self._model
             warm = (
                 self.warm_start and model is not None and model.n_components == bound
+                and not self._novel(x)
             )
             if not warm:
                 model = BayesianGaussianMixture(
@@ -247,7 +258,7 @@ class FrontierPrioritizer:
                 )
             assert model is not None
             model.max_iter = self.warm_max_iter if warm else self.max_iter
-            model.tol = max(self.tol, self.tol_per_point * n)
+            model.tol = max(self.tol, self.tol_per_point * n) if warm else self.tol
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", ConvergenceWarning)
                 model.fit(x)
@@ -268,4 +279,19 @@ class FrontierPrioritizer:
                 bound = k_eff + 2 * self.spare  # far too loose: shrink (next fit is cold)
             self._bound = max(self.initial_bound, bound)
         weights = w[eff] / w[eff].sum()
+        self._previous = (model.means_[eff], model.covariances_[eff])
         return weights, model.means_[eff], model.covariances_[eff]
+
+    def _novel(self, x: np.ndarray) -> bool:
+        """True when the previous fit does not explain the new viewpoints: more than
+        ``novelty_fraction`` of them (and at least ``min_count``) lie outside the 99.9 %
+        ellipsoid (squared Mahalanobis distance > 16.27, chi^2 with 3 dof) of every previous
+        effective component. A warm start would fold such a new blob into an old component,
+        so the fit starts cold instead."""
+        if self._previous is None:
+            return True
+        means, variances = self._previous
+        inv = 1.0 / variances
+        maha = (x**2) @ inv.T - 2.0 * x @ (means * inv).T + np.sum(means**2 * inv, axis=1)
+        outside = int(np.count_nonzero(maha.min(axis=1) > _CHI2_3DOF_999))
+        return outside >= max(self.min_count, self.novelty_fraction * len(x))
