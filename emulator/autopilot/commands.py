@@ -1,0 +1,434 @@
+"""COMMAND_LONG / COMMAND_INT (always answered with COMMAND_ACK), SET_MODE, setpoints,
+and the failsafe rules they share with the vehicle's timers."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from emulator.autopilot import setpoints
+from emulator.autopilot.geo import geodetic_to_enu
+from emulator.autopilot.mav import mavlink
+
+if TYPE_CHECKING:
+    from emulator.autopilot.vehicle import Vehicle
+
+M = mavlink
+ACCEPTED = M.MAV_RESULT_ACCEPTED
+UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
+DENIED = M.MAV_RESULT_DENIED
+FAILED = M.MAV_RESULT_FAILED
+FORCE_MAGIC = 21196
+_GLOBAL_INT_FRAMES = {M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                      M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
+
+
+@dataclass
+class Cmd:
+    """A command with COMMAND_INT's x/y already scaled to degrees for global frames."""
+
+    command: int
+    p: tuple[float, float, float, float, float, float, float]
+    frame: int | None
+    src: tuple[int, int]
+
+
+# ------------------------------------------------------------------ failsafe rules --
+def px4_offboard_loss_action(com_obl_rc_act: int) -> str:
+    """COM_OBL_RC_ACT after the hold: position/altitude/manual modes need RC, which the
+    emulator never has, so they fall back to land (as PX4 does without RC)."""
+    return {3: "rtl", 4: "land", 5: "hold", 6: "terminate", 7: "disarm"}.get(
+        com_obl_rc_act, "land")
+
+
+def battery_level(v: Vehicle) -> int:
+    """0 ok, 1 low, 2 critical, 3 emergency (PX4 by fraction, ArduPilot by rest voltage)."""
+    b, p = v.battery, v.params
+    if v.rules.name == "px4":
+        r = b.remaining
+        return 3 if r < p["BAT_EMERGEN_THR"] else 2 if r < p["BAT_CRIT_THR"] else \
+            1 if r < p["BAT_LOW_THR"] else 0
+    rest = b.cells * (b.v_empty + (b.v_full - b.v_empty) * b.remaining)
+    crt, low = p["BATT_CRT_VOLT"], p["BATT_LOW_VOLT"]
+    return 2 if crt > 0 and rest < crt else 1 if low > 0 and rest < low else 0
+
+
+def battery_action(v: Vehicle, level: int) -> str | None:
+    """The failsafe action for a newly reached battery level, if any."""
+    p = v.params
+    if v.rules.name == "px4":
+        act = int(p["COM_LOW_BAT_ACT"])
+        if level == 2 and act in (1, 3):
+            return "rtl"
+        if (level == 2 and act == 2) or (level == 3 and act in (2, 3)):
+            return "land"
+        return None
+    code = int(p["BATT_FS_LOW_ACT"] if level == 1 else p["BATT_FS_CRT_ACT"])
+    return {1: "land", 2: "rtl", 3: "rtl", 4: "rtl", 5: "terminate"}.get(code)
+
+
+def run_failsafe_action(v: Vehicle, action: str, why: str) -> None:
+    """Execute a failsafe action (land, rtl, hold, terminate, disarm) and report it."""
+    v.failsafe_active = True
+    v.event("failsafe", f"{why}: {action}")
+    v.statustext(M.MAV_SEVERITY_CRITICAL, f"Failsafe: {why}, {action}")
+    if action in ("terminate", "disarm"):
+        v.disarm(f"failsafe {action}")
+        return
+    v.set_mode(_mode_for(v, action), "failsafe")
+
+
+def _mode_for(v: Vehicle, behaviour: str):
+    """The flavour's canonical mode for a behaviour (AUTO.LOITER / LOITER for hold)."""
+    names = {"px4": {"hold": "AUTO.LOITER", "land": "AUTO.LAND", "rtl": "AUTO.RTL",
+                     "takeoff": "AUTO.TAKEOFF", "offboard": "OFFBOARD"},
+             "ardupilot": {"hold": "LOITER", "land": "LAND", "rtl": "RTL",
+                           "guided": "GUIDED"}}
+    return v.rules.by_name[names[v.rules.name][behaviour]]
+
+
+# ---------------------------------------------------------------------- commands --
+def _refuse(v: Vehicle, text: str, result: int | None = None) -> int:
+    v.counters.commands_denied += 1
+    v.statustext(M.MAV_SEVERITY_CRITICAL, text)
+    v.event("denied", text)
+    return v.rules.denied_result if result is None else result
+
+
+def request_mode(v: Vehicle, spec, cause: str = "command") -> tuple[int, str | None]:
+    """Validate and enter a mode. Returns (MAV_RESULT, refusal text or None)."""
+    now = v.clock.now_ns()
+    if spec.behaviour == "mission":
+        return v.rules.denied_result, f"{spec.name}: no valid mission"
+    if v.crashed:
+        return v.rules.denied_result, "crashed"
+    if spec.behaviour == "offboard" and not v.offboard_signal_ok(now):
+        return v.rules.denied_result, "Switching to OFFBOARD denied: no offboard signal"
+    if spec.behaviour == "offboard" and v.mode.behaviour == "offboard":
+        return ACCEPTED, None
+    v.set_mode(spec, cause)
+    return ACCEPTED, None
+
+
+def arm_refusal(v: Vehicle) -> str | None:
+    """Why pre-arm checks refuse arming now, or None (checks honour ARMING_CHECK and
+    COM_RC_IN_MODE)."""
+    p = v.params
+    if not v.mode.armable:
+        return f"mode {v.mode.name} not armable"
+    if v.rules.name == "ardupilot" and p["ARMING_CHECK"] == 0:
+        return None
+    if v.mode.needs_pilot and not (v.rules.name == "px4" and p["COM_RC_IN_MODE"] == 4):
+        return "RC not found" if v.rules.name == "ardupilot" else \
+            "no manual control input"
+    if battery_level(v) >= (2 if v.rules.name == "px4" else 1):
+        return "battery low"
+    if v.mode.behaviour == "offboard" and not v.offboard_signal_ok(v.clock.now_ns()):
+        return "offboard signal lost"
+    return None
+
+
+def _arm_disarm(v: Vehicle, c: Cmd) -> int:
+    arm, force = c.p[0] > 0.5, abs(c.p[1] - FORCE_MAGIC) < 0.5
+    if arm:
+        if v.armed:
+            return ACCEPTED
+        if v.crashed:
+            return _refuse(v, v.rules.arm_statustext_prefix + "crash detected")
+        why = None if force and v.rules.name == "px4" else arm_refusal(v)
+        if force and v.rules.name == "ardupilot" and why and not why.startswith("mode"):
+            why = None
+        if why:
+            return _refuse(v, v.rules.arm_statustext_prefix + why)
+        v.arm()
+        return ACCEPTED
+    if not v.armed:
+        return ACCEPTED
+    if not v.landed and not force:
+        return _refuse(v, "Disarming denied: not landed")
+    v.disarm("command" + (" (forced)" if force else ""))
+    return ACCEPTED
+
+
+def _set_mode_cmd(v: Vehicle, c: Cmd) -> int:
+    spec = v.rules.decode_set_mode(c.p[0], c.p[1], c.p[2])
+    if spec is None:
+        v.counters.out_of_range += 1
+        return _refuse(v, f"unknown mode {c.p[0]:.0f}/{c.p[1]:.0f}/{c.p[2]:.0f}",
+                       M.MAV_RESULT_DENIED)
+    result, why = request_mode(v, spec)
+    if why:
+        return _refuse(v, why, result)
+    return result
+
+
+def _takeoff(v: Vehicle, c: Cmd) -> int:
+    p7 = c.p[6]
+    if v.crashed:
+        return _refuse(v, "crash detected")
+    if v.rules.name == "px4":
+        if math.isfinite(p7):
+            rel = p7 - v.home_geodetic[2] if c.frame not in (
+                M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) else p7
+        else:
+            rel = v.params["MIS_TAKEOFF_ALT"]
+        if not 0.0 < rel <= 1000.0:
+            v.counters.out_of_range += 1
+            return _refuse(v, f"Takeoff denied: altitude {rel:.1f} m", DENIED)
+        v.takeoff_alt = rel
+        v.set_mode(v.rules.by_name["AUTO.TAKEOFF"], "command")
+        v.takeoff_alt = rel
+        v.hold_pos = list(v.state.pos)
+        return ACCEPTED
+    # ArduCopter: only armed, in GUIDED, and on the ground
+    if v.mode.behaviour != "guided":
+        return _refuse(v, "Takeoff: mode not GUIDED", FAILED)
+    if not v.armed:
+        return _refuse(v, "Takeoff: not armed", FAILED)
+    if not v.landed:
+        return _refuse(v, "Takeoff: already flying", FAILED)
+    if not (math.isfinite(p7) and 0.0 < p7 <= 1000.0):
+        v.counters.out_of_range += 1
+        return _refuse(v, f"Takeoff: bad altitude {p7}", FAILED)
+    v.target = None
+    v.hold_pos = list(v.state.pos)
+    v.takeoff_alt = p7
+    v.event("takeoff", f"takeoff to {p7:.1f} m")
+    return ACCEPTED
+
+
+def _land(v: Vehicle, c: Cmd) -> int:
+    if v.crashed:
+        return _refuse(v, "crash detected")
+    v.set_mode(_mode_for(v, "land"), "command")
+    return ACCEPTED
+
+
+def _rtl(v: Vehicle, c: Cmd) -> int:
+    if v.crashed:
+        return _refuse(v, "crash detected")
+    v.set_mode(_mode_for(v, "rtl"), "command")
+    return ACCEPTED
+
+
+def _hold(v: Vehicle, c: Cmd) -> int:
+    if c.command == M.MAV_CMD_DO_PAUSE_CONTINUE and c.p[0] > 0.5:
+        return ACCEPTED  # continue: nothing to continue without a mission
+    v.set_mode(_mode_for(v, "hold"), "command")
+    return ACCEPTED
+
+
+def _change_speed(v: Vehicle, c: Cmd) -> int:
+    speed = c.p[1]
+    if speed == -1 or speed == -2:
+        v.cruise_override = None
+        return ACCEPTED
+    if not (math.isfinite(speed) and 0.0 < speed <= 30.0):
+        v.counters.out_of_range += 1
+        return DENIED
+    v.cruise_override = speed
+    return ACCEPTED
+
+
+def _reposition(v: Vehicle, c: Cmd) -> int:
+    lat, lon, alt = c.p[4], c.p[5], c.p[6]
+    if not (math.isfinite(lat) and math.isfinite(lon)) or not (
+            -90 <= lat <= 90 and -180 <= lon <= 180):
+        v.counters.out_of_range += 1
+        return DENIED
+    if v.landed or not v.armed:
+        return _refuse(v, "Reposition denied: not flying")
+    e, n, u = geodetic_to_enu(v.config.geodetic_origin, lat, lon,
+                              alt if math.isfinite(alt) else 0.0)
+    h = v.config.home_enu
+    if not math.isfinite(alt):
+        z = v.state.pos[2]
+    elif c.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+        z = -alt
+    else:
+        z = -(u - h[2])
+    spec = _mode_for(v, "hold") if v.rules.name == "px4" else v.rules.by_name["GUIDED"]
+    if v.mode.name != spec.name:
+        v.set_mode(spec, "command")
+    v.target = None
+    v.hold_pos = [n - h[1], e - h[0], z]
+    if math.isfinite(c.p[3]):
+        v.hold_yaw = math.radians(c.p[3])
+    return ACCEPTED
+
+
+def _terminate(v: Vehicle, c: Cmd) -> int:
+    if c.p[0] > 0.5:
+        v.disarm("flight termination")
+        v.statustext(M.MAV_SEVERITY_EMERGENCY, "Flight termination active")
+    return ACCEPTED
+
+
+def _set_interval(v: Vehicle, c: Cmd) -> int:
+    mid, us = c.p[0], c.p[1]
+    if not (math.isfinite(mid) and math.isfinite(us)) or int(mid) not in v.telemetry.builders:
+        v.counters.out_of_range += 1
+        return DENIED
+    v.streams.set_interval_us(int(mid), us)
+    return ACCEPTED
+
+
+def _get_interval(v: Vehicle, c: Cmd) -> int:
+    if not math.isfinite(c.p[0]):
+        return DENIED
+    mid = int(c.p[0])
+    v.send(M.MAVLink_message_interval_message(mid, v.streams.interval_us(mid)))
+    return ACCEPTED
+
+
+def _request_message(v: Vehicle, c: Cmd) -> int | tuple[int, object]:
+    if not math.isfinite(c.p[0]):
+        v.counters.out_of_range += 1
+        return DENIED
+    mid = int(c.p[0])
+    if mid == M.MAVLINK_MSG_ID_STATUSTEXT:
+        return ACCEPTED, lambda: v.statustext(
+            M.MAV_SEVERITY_INFO, f"{v.rules.name} emulator: {v.mode.name}")
+    if mid == M.MAVLINK_MSG_ID_TIMESYNC:
+        return ACCEPTED, lambda: v.send(M.MAVLink_timesync_message(0, v.clock.now_ns()))
+    build = v.telemetry.builders.get(mid)
+    if build is None:
+        return UNSUPPORTED
+    return ACCEPTED, lambda: _send_built(v, build)
+
+
+def _send_built(v: Vehicle, build) -> None:
+    msg = build()
+    if msg is not None:
+        v.send(msg)
+
+
+def _autopilot_caps(v: Vehicle, c: Cmd) -> tuple[int, object]:
+    return ACCEPTED, lambda: v.send(v.telemetry.autopilot_version())
+
+
+def _home(v: Vehicle, c: Cmd) -> tuple[int, object]:
+    return ACCEPTED, lambda: v.send(v.telemetry.home_position())
+
+
+def _mission_start(v: Vehicle, c: Cmd) -> int:
+    return _refuse(v, "Mission start denied: no mission")
+
+
+_COMMANDS = {
+    M.MAV_CMD_COMPONENT_ARM_DISARM: _arm_disarm,
+    M.MAV_CMD_DO_SET_MODE: _set_mode_cmd,
+    M.MAV_CMD_NAV_TAKEOFF: _takeoff,
+    M.MAV_CMD_NAV_LAND: _land,
+    M.MAV_CMD_NAV_RETURN_TO_LAUNCH: _rtl,
+    M.MAV_CMD_NAV_LOITER_UNLIM: _hold,
+    M.MAV_CMD_DO_PAUSE_CONTINUE: _hold,
+    M.MAV_CMD_DO_CHANGE_SPEED: _change_speed,
+    M.MAV_CMD_DO_REPOSITION: _reposition,
+    M.MAV_CMD_DO_FLIGHTTERMINATION: _terminate,
+    M.MAV_CMD_SET_MESSAGE_INTERVAL: _set_interval,
+    M.MAV_CMD_GET_MESSAGE_INTERVAL: _get_interval,
+    M.MAV_CMD_REQUEST_MESSAGE: _request_message,
+    M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _autopilot_caps,
+    M.MAV_CMD_GET_HOME_POSITION: _home,
+    M.MAV_CMD_MISSION_START: _mission_start,
+}
+
+
+def run_command(v: Vehicle, c: Cmd) -> None:
+    """Execute a command and answer with COMMAND_ACK (then any requested message)."""
+    v.counters.commands += 1
+    fn = _COMMANDS.get(c.command)
+    after = None
+    if fn is None:
+        v.counters.commands_unsupported += 1
+        result = UNSUPPORTED
+    else:
+        out = fn(v, c)
+        result, after = out if isinstance(out, tuple) else (out, None)
+    v.send(M.MAVLink_command_ack_message(c.command, result, 0, 0, c.src[0], c.src[1]))
+    if after is not None:
+        after()
+
+
+def _on_command_long(v: Vehicle, m) -> None:
+    p = (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7)
+    run_command(v, Cmd(m.command, p, None, (m.get_srcSystem(), m.get_srcComponent())))
+
+
+def _on_command_int(v: Vehicle, m) -> None:
+    x, y = float(m.x), float(m.y)
+    if m.frame in _GLOBAL_INT_FRAMES:
+        x, y = x / 1e7, y / 1e7
+    p = (m.param1, m.param2, m.param3, m.param4, x, y, m.z)
+    run_command(v, Cmd(m.command, p, m.frame, (m.get_srcSystem(), m.get_srcComponent())))
+
+
+def _on_set_mode(v: Vehicle, m) -> None:
+    """Legacy SET_MODE message: custom_mode carries the whole mode; ACK'd as command 11."""
+    v.counters.commands += 1
+    if v.rules.name == "px4":
+        main, sub = (m.custom_mode >> 16) & 0xFF, (m.custom_mode >> 24) & 0xFF
+        spec = v.rules.decode_set_mode(m.base_mode, main, sub)
+    else:
+        spec = v.rules.decode_set_mode(m.base_mode, m.custom_mode, 0)
+    if spec is None:
+        v.counters.out_of_range += 1
+        result = DENIED
+    else:
+        result, why = request_mode(v, spec)
+        if why:
+            result = _refuse(v, why, result)
+    v.send(M.MAVLink_command_ack_message(M.MAVLINK_MSG_ID_SET_MODE, result, 0, 0,
+                                         m.get_srcSystem(), m.get_srcComponent()))
+
+
+def _apply_target(v: Vehicle, t: setpoints.Target) -> None:
+    now = v.clock.now_ns()
+    v.counters.setpoints += 1
+    if t.empty:
+        v.counters.setpoints_ignored += 1
+        return
+    v.setpoint_received(now)
+    b = v.mode.behaviour
+    if v.rules.name == "px4":
+        if b != "offboard":
+            v.counters.setpoints_ignored += 1
+            return
+        v.target = t
+        return
+    # ArduCopter GUIDED: targets only fly once airborne after a takeoff
+    if b != "guided" or not v.armed or v.landed or v.taking_off:
+        v.counters.setpoints_ignored += 1
+        return
+    v.target = t
+
+
+def _on_local_ned(v: Vehicle, m) -> None:
+    try:
+        t = setpoints.from_local_ned(m, v.state, v.rules.set_position_frames,
+                                     v.rules.name == "ardupilot", v.clock.now_ns())
+    except setpoints.InvalidSetpoint:
+        v.counters.out_of_range += 1
+        return
+    _apply_target(v, t)
+
+
+def _on_global_int(v: Vehicle, m) -> None:
+    try:
+        t = setpoints.from_global_int(m, v.config.geodetic_origin, v.config.home_enu,
+                                      v.clock.now_ns())
+    except setpoints.InvalidSetpoint:
+        v.counters.out_of_range += 1
+        return
+    _apply_target(v, t)
+
+
+HANDLERS = {
+    M.MAVLINK_MSG_ID_COMMAND_LONG: _on_command_long,
+    M.MAVLINK_MSG_ID_COMMAND_INT: _on_command_int,
+    M.MAVLINK_MSG_ID_SET_MODE: _on_set_mode,
+    M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: _on_local_ned,
+    M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT: _on_global_int,
+}

@@ -1,0 +1,57 @@
+"""Typed configuration of one emulated vehicle."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+Flavor = Literal["px4", "ardupilot"]
+
+PX4_SITL_ORIGIN = (47.397742, 8.545594, 488.0)
+"""Geodetic origin (lat deg, lon deg, alt m AMSL) of the world frame, as PX4 SITL uses."""
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """One emulated multicopter.
+
+    Frames: ``home_enu`` is the vehicle's home (= its LOCAL_NED origin) in the world ENU
+    frame, metres; ``home_yaw_deg`` is its initial heading in ENU (0 = east, CCW positive).
+    ``wind_enu`` is a constant wind (m/s, world ENU); ``wind_gust_std`` the std-dev (m/s) of
+    a gust added on top (first-order Gauss-Markov, 2 s correlation time).
+    ``position_noise_std`` / ``velocity_noise_std`` (m, m/s) perturb reported telemetry only;
+    ``truth`` stays exact. ``epoch_unix_s`` is the Unix time at mission start, used for
+    SYSTEM_TIME and MAVLink 2 signing timestamps (None: the wall time at construction).
+    ``offboard_min_stream_s``: how long (s) PX4-flavour setpoints must have streamed before
+    OFFBOARD may be entered. ``signing_key``: 32 raw bytes or a passphrase (SHA-256'd);
+    when set, unsigned or wrongly signed messages are rejected (except RADIO_STATUS).
+    """
+
+    flavor: Flavor = "px4"
+    system_id: int = 1
+    component_id: int = 1
+    home_enu: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    home_yaw_deg: float = 0.0
+    seed: int = 0
+    signing_key: bytes | str | None = None
+    geodetic_origin: tuple[float, float, float] = PX4_SITL_ORIGIN
+    wind_enu: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    wind_gust_std: float = 0.0
+    position_noise_std: float = 0.0
+    velocity_noise_std: float = 0.0
+    battery_initial: float = 1.0
+    hover_current_a: float = 18.0
+    epoch_unix_s: float | None = None
+    offboard_min_stream_s: float = 1.0
+    params: dict[str, float] = field(default_factory=dict)
+    """Parameter overrides applied at boot, by name (e.g. ``{"MPC_XY_VEL_MAX": 1.0}``)."""
+
+    def __post_init__(self) -> None:
+        if self.flavor not in ("px4", "ardupilot"):
+            raise ValueError(f"flavor must be 'px4' or 'ardupilot', not {self.flavor!r}")
+        if not 1 <= self.system_id <= 255:
+            raise ValueError(f"system_id must be 1..255, not {self.system_id}")
+        if not 1 <= self.component_id <= 255:
+            raise ValueError(f"component_id must be 1..255, not {self.component_id}")
+        if not 0.0 <= self.battery_initial <= 1.0:
+            raise ValueError("battery_initial must be within 0..1")

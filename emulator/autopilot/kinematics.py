@@ -1,0 +1,182 @@
+"""Point-mass multicopter with yaw, in the vehicle's LOCAL_NED frame (metres, m/s, rad).
+
+Per axis the demand is a position (tracked with a square-root controller so it never
+overshoots under the acceleration limit), a velocity, or an acceleration; any can be
+combined as feed-forward. Velocity, acceleration and yaw rate are clamped to the limits of
+the active parameters. Plain floats, not numpy: one vehicle is three numbers per vector and
+numpy's per-call overhead would dominate the lockstep budget.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass, field
+
+GRAVITY = 9.80665
+VEL_TAU_S = 0.25
+"""Time constant of the velocity loop (s)."""
+MAX_SUBSTEP_S = 0.02
+"""Longest integration step (s); ``step`` sub-divides longer ones."""
+GUST_TAU_S = 2.0
+
+
+@dataclass
+class Limits:
+    """Motion limits: speeds m/s, accelerations m/s^2, yaw rate rad/s, gains 1/s."""
+
+    vxy: float
+    vz_up: float
+    vz_dn: float
+    acc_xy: float
+    acc_up: float
+    acc_dn: float
+    yaw_rate: float
+    kp_xy: float = 1.0
+    kp_z: float = 1.0
+
+
+@dataclass
+class Demand:
+    """What the flight mode asks for this step, NED. ``None`` = axis not commanded.
+
+    An axis with neither position, velocity nor acceleration holds still (zero velocity).
+    Yaw: absolute ``yaw`` (rad), else ``yaw_rate`` (rad/s), else hold heading.
+    """
+
+    pos: list[float | None] = field(default_factory=lambda: [None, None, None])
+    vel: list[float | None] = field(default_factory=lambda: [None, None, None])
+    acc: list[float | None] = field(default_factory=lambda: [None, None, None])
+    yaw: float | None = None
+    yaw_rate: float | None = None
+
+
+@dataclass
+class State:
+    """True state in LOCAL_NED: position m, velocity m/s, acceleration m/s^2, yaw rad."""
+
+    pos: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    vel: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    acc: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    yaw: float = 0.0
+    yaw_rate: float = 0.0
+
+
+def wrap_pi(a: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _sqrt_ctrl(err: float, kp: float, acc: float) -> float:
+    """Velocity toward a position error: linear near zero, sqrt(2 a d) far away."""
+    lin = kp * err
+    if acc <= 0.0:
+        return lin
+    d = abs(err)
+    sq = math.sqrt(2.0 * acc * d)
+    return math.copysign(min(abs(lin), sq), err)
+
+
+class Wind:
+    """Constant wind plus Gauss-Markov gusts (m/s, NED); deterministic for a seed."""
+
+    def __init__(self, mean_ned: tuple[float, float, float], gust_std: float, seed: int) -> None:
+        self.mean = list(mean_ned)
+        self.gust_std = gust_std
+        self.gust = [0.0, 0.0, 0.0]
+        self._rng = random.Random(seed)
+
+    @property
+    def active(self) -> bool:
+        return self.gust_std > 0.0 or any(self.mean)
+
+    def step(self, h: float) -> list[float]:
+        if self.gust_std > 0.0:
+            a = math.exp(-h / GUST_TAU_S)
+            s = self.gust_std * math.sqrt(1.0 - a * a)
+            self.gust = [a * g + s * self._rng.gauss(0.0, 1.0) for g in self.gust]
+        return [m + g for m, g in zip(self.mean, self.gust, strict=True)]
+
+
+WIND_COUPLING_PER_S = 0.5
+"""How strongly the air drags the airframe toward the wind velocity (1/s)."""
+
+
+def integrate(s: State, d: Demand, lim: Limits, h: float, wind: Wind | None = None,
+              flying: bool = True) -> None:
+    """Advance ``s`` by ``h`` seconds (<= MAX_SUBSTEP_S) toward demand ``d``.
+
+    ``flying=False`` (motors off) lets the vehicle fall freely.
+    """
+    if not flying:
+        s.acc = [0.0, 0.0, GRAVITY]
+        s.vel[2] += GRAVITY * h
+        for i in range(3):
+            s.pos[i] += s.vel[i] * h
+        s.yaw_rate = 0.0
+        return
+    vdes = [0.0, 0.0, 0.0]
+    direct = [False, False, False]
+    acc_lim = (lim.acc_xy, lim.acc_xy, lim.acc_dn)
+    for i in range(3):
+        p, v, a = d.pos[i], d.vel[i], d.acc[i]
+        if p is not None:
+            kp = lim.kp_z if i == 2 else lim.kp_xy
+            alim = acc_lim[i] if i < 2 else (lim.acc_up if p < s.pos[2] else lim.acc_dn)
+            vdes[i] = _sqrt_ctrl(p - s.pos[i], kp, 0.5 * alim) + (v or 0.0)
+        elif v is not None:
+            vdes[i] = v
+        elif a is not None:
+            direct[i] = True
+    # speed limits on the demanded velocity
+    hn = math.hypot(vdes[0], vdes[1])
+    if hn > lim.vxy > 0.0:
+        k = lim.vxy / hn
+        vdes[0] *= k
+        vdes[1] *= k
+    vdes[2] = min(max(vdes[2], -lim.vz_up), lim.vz_dn)
+    acc = [0.0, 0.0, 0.0]
+    for i in range(3):
+        ff = d.acc[i] or 0.0
+        acc[i] = ff if direct[i] else (vdes[i] - s.vel[i]) / VEL_TAU_S + ff
+    an = math.hypot(acc[0], acc[1])
+    if an > lim.acc_xy > 0.0:
+        k = lim.acc_xy / an
+        acc[0] *= k
+        acc[1] *= k
+    acc[2] = min(max(acc[2], -lim.acc_up), lim.acc_dn)
+    if wind is not None and wind.active:
+        w = wind.step(h)
+        for i in range(3):
+            acc[i] += WIND_COUPLING_PER_S * (w[i] - s.vel[i])
+    for i in range(3):
+        s.vel[i] += acc[i] * h
+    hn = math.hypot(s.vel[0], s.vel[1])
+    vmax = lim.vxy * 1.05 + 0.05
+    if hn > vmax:
+        k = vmax / hn
+        s.vel[0] *= k
+        s.vel[1] *= k
+    s.vel[2] = min(max(s.vel[2], -lim.vz_up * 1.05 - 0.05), lim.vz_dn * 1.05 + 0.05)
+    for i in range(3):
+        s.pos[i] += s.vel[i] * h
+    s.acc = acc
+    # yaw
+    if d.yaw is not None:
+        rate = wrap_pi(d.yaw - s.yaw) / VEL_TAU_S
+    elif d.yaw_rate is not None:
+        rate = d.yaw_rate
+    else:
+        rate = 0.0
+    rate = min(max(rate, -lim.yaw_rate), lim.yaw_rate)
+    if d.yaw is not None and abs(wrap_pi(d.yaw - s.yaw)) <= abs(rate) * h:
+        s.yaw = wrap_pi(d.yaw)
+    else:
+        s.yaw = wrap_pi(s.yaw + rate * h)
+    s.yaw_rate = rate
+
+
+def substeps(dt: float) -> tuple[int, float]:
+    """Number and length of integration sub-steps for a step of ``dt`` seconds."""
+    n = max(1, math.ceil(dt / MAX_SUBSTEP_S - 1e-9))
+    return n, dt / n

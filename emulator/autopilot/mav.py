@@ -1,0 +1,52 @@
+"""pymavlink set up for the emulator: MAVLink 2, ``ardupilotmega`` dialect (a superset of
+``common``), plus a byte sink that collects outgoing frames.
+
+Importing this module sets ``MAVLINK20=1`` before pymavlink loads its dialect, so every
+frame the emulator sends is MAVLink 2.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+
+os.environ["MAVLINK20"] = "1"
+
+from pymavlink import mavutil  # noqa: E402
+
+mavutil.set_dialect("ardupilotmega")
+mavlink = mavutil.mavlink
+"""The pymavlink dialect module (``MAVLink``, message classes, enums)."""
+
+SIGNING_EPOCH_UNIX_S = 1420070400
+"""MAVLink 2 signing timestamps count 10 us ticks since 2015-01-01 00:00 UTC."""
+
+
+class FrameSink:
+    """File-like object pymavlink writes packed frames to; keeps frame boundaries."""
+
+    def __init__(self) -> None:
+        self.frames: list[bytes] = []
+
+    def write(self, data: bytes) -> None:
+        self.frames.append(bytes(data))
+
+    def drain(self) -> list[bytes]:
+        out, self.frames = self.frames, []
+        return out
+
+
+def signing_secret(key: bytes | str) -> bytes:
+    """The 32-byte MAVLink 2 secret: raw 32 bytes as given, else SHA-256 of a passphrase
+    (what MAVProxy's ``signing setup PASSPHRASE`` does)."""
+    if isinstance(key, bytes) and len(key) == 32:
+        return key
+    raw = key.encode() if isinstance(key, str) else bytes(key)
+    return hashlib.sha256(raw).digest()
+
+
+def new_mavlink(sink: FrameSink | None, system_id: int, component_id: int) -> mavlink.MAVLink:
+    """A pymavlink codec that never raises on bad input (robust parsing)."""
+    m = mavlink.MAVLink(sink, srcSystem=system_id, srcComponent=component_id)
+    m.robust_parsing = True
+    return m
