@@ -46,7 +46,8 @@ class LogStats:
     """What the writer did so far. ``dropped_full``: queue full; ``dropped_bad``: a
     message with an unusable time or content; ``sanitised``: non-finite numbers written
     as null (or point rows with a non-finite coordinate removed); ``invalid``: messages
-    that failed their JSON schema (only counted with ``validate=True``)."""
+    that failed their JSON schema (only counted with ``validate=True``); ``writer_cpu_s``:
+    CPU seconds the background thread used (encoding, compression, I/O)."""
 
     queued: int = 0
     written: int = 0
@@ -56,6 +57,7 @@ class LogStats:
     sanitised: int = 0
     invalid: int = 0
     flushes: int = 0
+    writer_cpu_s: float = 0.0
     io_error: str = ""
     per_topic: Counter[str] = field(default_factory=Counter)
     dropped_per_topic: Counter[str] = field(default_factory=Counter)
@@ -63,7 +65,7 @@ class LogStats:
     def as_metadata(self) -> dict[str, str]:
         out = {k: str(getattr(self, k)) for k in (
             "queued", "written", "dropped_full", "dropped_bad", "dropped_closed", "sanitised",
-            "invalid", "flushes", "io_error")}
+            "invalid", "flushes", "writer_cpu_s", "io_error")}
         out["dropped_per_topic"] = ",".join(f"{t}={n}" for t, n in
                                             sorted(self.dropped_per_topic.items()))
         return out
@@ -224,8 +226,9 @@ class LogWriter:
         with self._cond:
             s = self._stats
             return LogStats(s.queued, s.written, s.dropped_full, s.dropped_bad,
-                            s.dropped_closed, s.sanitised, s.invalid, s.flushes, s.io_error,
-                            Counter(s.per_topic), Counter(s.dropped_per_topic))
+                            s.dropped_closed, s.sanitised, s.invalid, s.flushes,
+                            s.writer_cpu_s, s.io_error, Counter(s.per_topic),
+                            Counter(s.dropped_per_topic))
 
     def close(self, timeout_s: float = 30.0) -> LogStats:
         """Write what is queued, the ``fp-flight.stats`` metadata and the MCAP summary;
@@ -265,6 +268,9 @@ class LogWriter:
                 self._report_drops(batch[-1].t_ns if batch else None)
                 self._sync()
                 next_flush = time.monotonic() + self._flush_period
+            cpu = time.thread_time()
+            with self._cond:
+                self._stats.writer_cpu_s = cpu
             if closing:
                 with self._cond:
                     if self._queue:

@@ -1,0 +1,128 @@
+"""Logging overhead at the default rates, as a share of the mission's wall time.
+
+Per drone and simulated second: setpoint + state + MAVLink tx at 20 Hz, pose + /tf +
+truth pose at 10 Hz, MAVLink rx 30 Hz, one 20k-point scan (x, y, z, t; the default
+``logging.scan_every`` = 10 of a 10 Hz LiDAR), a 30k-point map snapshot every 2 s, map
+stats, FP step, comms, and frontier (300 cubes) / viewpoint (2 x 100 spheres) / target /
+path scene updates at 1 Hz. Scans and maps are fresh random points each time (no
+repeats for zstd to exploit), so sizes are an upper bound for real data. The stream is
+produced as fast as possible (not paced), so the numbers are CPU per simulated second;
+overhead = (caller time in log calls, incl. building scene entities, + writer thread
+CPU) / simulated duration.
+
+    .venv/bin/python benchmarks/logging_overhead.py [--drones 1] [--seconds 60] [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from fp_flight.logging import LogWriter, scene, topics, yaw_quat
+
+
+def run(drones: int, seconds: int, out: Path) -> dict[str, float]:
+    rng = np.random.default_rng(0)
+    scan_t = np.linspace(0, 0.1, 20_000, dtype=np.float32)
+    frontier = rng.uniform(0, 50, (300, 3))
+    vps = rng.uniform(0, 50, (100, 3))
+    prio = rng.random(100)
+    lab = rng.integers(0, 6, 100)
+    calls: dict[str, list[int]] = defaultdict(list)
+    pc = time.perf_counter_ns
+
+    def timed(kind: str, fn, *a, **kw) -> None:  # noqa: ANN001
+        t0 = pc()
+        fn(*a, **kw)
+        calls[kind].append(pc() - t0)
+
+    log = LogWriter(out, metadata={"benchmark": "logging_overhead"})
+    for k in range(seconds * 20):
+        t = k * 50_000_000
+        for i in range(drones):
+            p = [k * 0.05, i * 2.0, 1.5]
+            v = [1.0, 0.0, 0.0]
+            timed("setpoint", log.write, topics.uav(i, "setpoint"), "fp_flight.Setpoint",
+                  {"position": p, "velocity": v, "acceleration": [0, 0, 0], "yaw": 0.0,
+                   "limited": False}, t)
+            timed("state", log.write, topics.uav(i, "state"), "fp_flight.VehicleState",
+                  {"position": p, "velocity": v, "yaw": 0.0, "mode": "OFFBOARD",
+                   "armed": True, "landed": False, "in_control": True}, t)
+            timed("mavlink", log.write, topics.uav(i, "mavlink/tx"), "fp_flight.Mavlink",
+                  {"msgid": 84, "name": "SET_POSITION_TARGET_LOCAL_NED", "fields": {
+                      "time_boot_ms": k * 50, "coordinate_frame": 1, "type_mask": 3064,
+                      "x": p[1], "y": p[0], "z": -p[2], "vx": 0.0, "vy": 1.0, "vz": 0.0,
+                      "yaw": 1.57}}, t)
+            for _ in range(3 if k % 2 == 0 else 0):
+                timed("mavlink", log.write, topics.uav(i, "mavlink/rx"), "fp_flight.Mavlink",
+                      {"msgid": 32, "name": "LOCAL_POSITION_NED", "fields": {
+                          "time_boot_ms": k * 50, "x": p[1], "y": p[0], "z": -p[2],
+                          "vx": 0.0, "vy": 1.0, "vz": 0.0}}, t)
+            if k % 2 == 0:
+                q = yaw_quat(0.0)
+                timed("pose", log.pose, topics.uav(i, "pose"), t, p, q)
+                timed("pose", log.pose, topics.truth_pose(i), t, p, q)
+                timed("tf", log.transform, t, "world", topics.body_frame(i), p, q)
+            if k % 20 == 0:
+                scan = rng.normal(0, 5, (20_000, 3)).astype(np.float32)  # fresh: no repeats
+                timed("scan", log.point_cloud, topics.uav(i, "scan"), t, topics.lidar_frame(i),
+                      scan, {"t": scan_t})
+                timed("small_json", log.write, topics.uav(i, "map_stats"), "fp_flight.MapStats",
+                      {"known": 1, "free": 1, "occupied": 1, "frontiers": 1,
+                       "coverage_estimate": 0.5}, t)
+                timed("small_json", log.write, topics.uav(i, "fp"), "fp_flight.FpStep",
+                      {"n_viewpoints": 100, "n_components": 6, "component": 2,
+                       "means": vps[:6], "weights": np.full(6, 1 / 6), "latency_ms": 20.0,
+                       "best": 3, "joint_best": 0.4}, t)
+                timed("small_json", log.write, topics.uav(i, "comms"), "fp_flight.CommsLink",
+                      {"peer": "uav1", "bytes_tx": k, "bytes_rx": k, "packets_tx": k,
+                       "packets_rx": k, "dropped": 0, "reason": ""}, t)
+                t0 = pc()
+                log.scene(topics.uav(i, "frontiers"), t, [scene.cubes("frontiers", t, frontier,
+                                                                      0.2)])
+                log.scene(topics.uav(i, "viewpoints"), t, [
+                    scene.spheres("priority", t, vps, 0.3, scene.ramp(prio)),
+                    scene.spheres("cluster", t, vps, 0.3, scene.cluster_colors(lab))])
+                log.scene(topics.uav(i, "target"), t, [scene.spheres("target", t, vps[0], 0.5)])
+                log.scene(topics.uav(i, "path"), t, [scene.line_strip("path", t, vps[:20])])
+                calls["scene (4 topics, incl. building)"].append(pc() - t0)
+            if k % 40 == 0:
+                occupied = rng.uniform(0, 50, (30_000, 3)).astype(np.float32)
+                timed("map", log.point_cloud, topics.uav(i, "map"), t, "world", occupied)
+    t_close = time.perf_counter()
+    stats = log.close()
+    close_s = time.perf_counter() - t_close
+    caller_s = sum(sum(v) for v in calls.values()) * 1e-9
+    size = out.stat().st_size
+    res = {"caller_s": caller_s, "writer_cpu_s": stats.writer_cpu_s, "close_s": close_s,
+           "overhead_pct": 100 * (caller_s + stats.writer_cpu_s) / seconds,
+           "written": stats.written, "dropped": stats.dropped_full + stats.dropped_bad,
+           "mb_per_drone_min": size / 1e6 / drones / (seconds / 60)}
+    for kind, v in calls.items():
+        res[f"us/{kind}"] = statistics.median(v) / 1e3
+    return res
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--drones", type=int, default=1)
+    ap.add_argument("--seconds", type=int, default=60)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    runs = []
+    with tempfile.TemporaryDirectory() as d:
+        for r in range(args.repeat):
+            runs.append(run(args.drones, args.seconds, Path(d) / f"bench{r}.mcap"))
+    print(f"{args.drones} drone(s), {args.seconds} s simulated, {args.repeat} runs (medians):")
+    for key in runs[0]:
+        print(f"  {key:40s} {statistics.median(r[key] for r in runs):10.2f}")
+
+
+if __name__ == "__main__":
+    main()
