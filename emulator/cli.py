@@ -28,6 +28,12 @@ def _parser() -> argparse.ArgumentParser:
     serve.add_argument("--signing-key", default=None,
                        help="require MAVLink 2 signing with this passphrase")
     serve.add_argument("--seed", type=int, default=0)
+    serve.add_argument("--base-port", type=int, default=None,
+                       help="first port (default: PX4 14540 = udp i+0.., ArduPilot 5760 = "
+                            "tcp +10*i)")
+    serve.add_argument("--status-interval", type=float, default=5.0,
+                       help="wall seconds between status lines (0: none)")
+    serve.add_argument("--quiet", action="store_true", help="no status lines or events")
 
     run = sub.add_parser("run", help="run a whole mission (lockstep by default)")
     run.add_argument("mission", help="mission file (TOML)")
