@@ -36,6 +36,7 @@ class Flavor:
     control_mode: str  # the mode we fly in
     land_mode: str
     rtl_mode: str
+    failsafe_modes: tuple[str, ...] = ()  # where the autopilot goes when our stream stops
 
     def mode_name(self, custom_mode: int) -> str:
         """HEARTBEAT.custom_mode -> a name like ``OFFBOARD``, ``AUTO.LOITER``, ``GUIDED``."""
@@ -65,7 +66,8 @@ def _key(table: dict[int, str], name: str) -> int:
     raise ValueError(f"unknown mode {name!r}")
 
 
-PX4 = Flavor("px4", control_mode="OFFBOARD", land_mode="AUTO.LAND", rtl_mode="AUTO.RTL")
+PX4 = Flavor("px4", control_mode="OFFBOARD", land_mode="AUTO.LAND", rtl_mode="AUTO.RTL",
+             failsafe_modes=("AUTO.LOITER",))
 ARDUCOPTER = Flavor("ardupilot", control_mode="GUIDED", land_mode="LAND", rtl_mode="RTL")
 
 

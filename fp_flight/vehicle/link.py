@@ -71,6 +71,10 @@ class LinkConfig:
     PX4's takeoff setpoint rises; keep it at or below the mission's ``vz_max``.
     ``target_system``: the autopilot's system id (None: the first autopilot heard).
     ``source_system``: our system id (None: the autopilot's, as companions do).
+    ``retake_after_failsafe``: when heartbeats return after a loss and the vehicle sits in
+    its offboard-loss failsafe hold (PX4 AUTO.LOITER), armed and airborne, take control
+    back. Off by default: a pilot may have chosen that mode during the outage, and we never
+    fight a pilot; with it off the link reports PILOT instead.
     """
 
     start_enu: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -89,6 +93,7 @@ class LinkConfig:
     climb_rate: float = 0.5
     takeoff_tolerance: float = 0.15
     telemetry_hz: float = 30.0
+    retake_after_failsafe: bool = False
 
 
 @dataclass
@@ -350,8 +355,15 @@ class VehicleLink:
         assert self.flavor is not None and self._lost_from is not None
         back, self._lost_from = self._lost_from, None
         self._rates_sent = False
-        if back in (Phase.TAKEOFF, Phase.READY) and self.state.mode != self.flavor.control_mode:
-            self._event("warning", f"link back; the mode changed to {self.state.mode} meanwhile:"
+        st = self.state
+        if back in (Phase.TAKEOFF, Phase.READY) and st.mode != self.flavor.control_mode:
+            if (self.config.retake_after_failsafe and st.mode in self.flavor.failsafe_modes
+                    and st.armed and not st.landed):
+                self._event("warning", f"link back in failsafe {st.mode}: taking control back")
+                self._cmd, self._warmup_since, self._started = None, None, True
+                self._set_phase(Phase.PREFLIGHT)
+                return
+            self._event("warning", f"link back; the mode changed to {st.mode} meanwhile:"
                                    " not taking control back")
             self._set_phase(Phase.PILOT)
             return
@@ -425,7 +437,8 @@ class VehicleLink:
         if self.flavor.name == "px4":
             if self._warmup_since is None:
                 self._warmup_since = now
-                self._ground_z = float(st.position[2])
+                if not airborne:
+                    self._ground_z = float(st.position[2])
                 self._hold_p = st.position.copy()
                 self._hold_yaw = st.yaw_deg
             self._stream_hold(now)
@@ -444,7 +457,8 @@ class VehicleLink:
                     self._set_phase(Phase.TAKEOFF)
             return
         if st.mode != "GUIDED":
-            self._ground_z = float(st.position[2])
+            if not airborne:
+                self._ground_z = float(st.position[2])
             self._ensure_mode("GUIDED", now)
         elif not st.armed:
             self._ensure(mav.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), now)

@@ -1,0 +1,162 @@
+"""VehicleLink against the real emulated autopilot, in lockstep over a byte pipe."""
+
+import numpy as np
+import pytest
+from link_rig import Rig
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from fp_flight.control.limiter import Geofence, SetpointLimiter
+from fp_flight.control.trajectory import Trajectory
+from fp_flight.mission import LimitsConfig
+from fp_flight.vehicle import Phase
+
+LIMITS = LimitsConfig()
+FENCE = Geofence.from_bounds(np.zeros(3), np.array([20.0, 20.0, 3.0]), 1.0)
+
+
+def ready(rig: Rig) -> None:
+    rig.link.start()
+    assert rig.run_until(lambda r: r.link.phase == Phase.READY, 20.0), rig.link.events
+    assert rig.link.state.in_control
+
+
+class Pilot:
+    """A ground station on its own MAVLink channel to the vehicle."""
+
+    def __init__(self, rig: Rig) -> None:
+        self.rig = rig
+        self.buf = bytearray()
+        self.mav = mav.MAVLink(self, srcSystem=255, srcComponent=190)
+
+    def write(self, b: bytes) -> None:
+        self.buf += b
+
+    def set_mode(self, flavor_mode: tuple[float, float, float]) -> None:
+        self.mav.command_long_send(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, *flavor_mode, 0, 0, 0, 0)
+        self.rig.vehicle.receive(bytes(self.buf), link=1)
+        self.buf.clear()
+
+
+def fly(rig: Rig, path: np.ndarray, end_yaw: float | None = None) -> tuple[float, float]:
+    """Fly a limited trajectory along ``path``; returns max truth speed and max commanded."""
+    link = rig.link
+    now = rig.clock.now_ns()
+    lim = SetpointLimiter(LIMITS, FENCE)
+    lim.reset(link.state.position, link.state.yaw_deg, now)
+    tr = Trajectory.along(np.vstack([link.state.position, path]), now, LIMITS,
+                          link.state.yaw_deg, end_yaw)
+    speeds, cmd = [], []
+
+    def each(r: Rig) -> None:
+        if r.link.phase == Phase.READY and r.clock.now_ns() % 50_000_000 == 0:
+            out = lim.apply(tr.sample(r.clock.now_ns()))
+            cmd.append(np.linalg.norm(out.velocity))
+            r.link.send_setpoint(out)
+        speeds.append(np.linalg.norm(r.vehicle.truth.velocity_enu))
+
+    rig.run_for((tr.end_ns - now) / 1e9 + 3.0, each)
+    assert lim.n_limited == 0, lim.counts
+    return max(speeds), max(cmd)
+
+
+@pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
+def test_takeoff_fly_land(flavor):
+    rig = Rig(flavor, home=(2.0, 3.0, 0.0))
+    ready(rig)
+    assert rig.vehicle.truth.mode == ("OFFBOARD" if flavor == "px4" else "GUIDED")
+    assert rig.vehicle.truth.position_enu[2] == pytest.approx(1.5, abs=0.2)
+    goal = np.array([7.0, 6.0, 2.0])
+    vmax, cmd = fly(rig, np.array([[5.0, 3.0, 1.5], goal]), end_yaw=90.0)
+    truth = rig.vehicle.truth
+    assert np.linalg.norm(truth.position_enu - goal) < 0.2
+    assert np.linalg.norm(rig.link.state.position - truth.position_enu) < 0.05
+    assert abs(((truth.yaw_deg - 90.0) + 180) % 360 - 180) < 3.0
+    assert cmd <= LIMITS.v_max + 1e-9 and vmax <= LIMITS.v_max + 0.15  # autopilot catch-up
+    rig.link.finish()
+    assert rig.run_until(lambda r: r.link.phase == Phase.DONE, 30.0), rig.link.events
+    assert rig.vehicle.truth.landed and not rig.vehicle.truth.armed
+    assert rig.link.stats.bad_messages == 0 and rig.vehicle.counters.wrong_target == 0
+
+
+def test_rtl_end_action():
+    rig = Rig("px4", home=(2.0, 3.0, 0.0), end_action="rtl", params={"RTL_RETURN_ALT": 3.0})
+    ready(rig)
+    fly(rig, np.array([[5.0, 3.0, 1.5]]))
+    rig.link.finish()
+    assert rig.run_until(lambda r: r.link.phase == Phase.DONE, 60.0), rig.link.events
+    assert np.linalg.norm(rig.vehicle.truth.position_enu[:2] - [2.0, 3.0]) < 0.5
+    assert any(m.get_type() == "COMMAND_LONG" and m.command == mav.MAV_CMD_DO_SET_MODE
+               and m.param3 == 5 for m in rig.tx)  # AUTO.RTL
+
+
+@pytest.mark.parametrize("flavor, mode", [("px4", (1, 4, 3)), ("ardupilot", (1, 5, 0))])
+def test_pilot_takes_over_and_we_stop(flavor, mode):
+    rig = Rig(flavor)
+    ready(rig)
+    Pilot(rig).set_mode(mode)  # PX4 AUTO.LOITER / ArduCopter LOITER from a ground station
+    assert rig.run_until(lambda r: r.link.phase == Phase.PILOT, 3.0)
+    assert any("pilot took over" in e.text for e in rig.link.events)
+    rig.tx.clear()
+    rig.run_for(5.0)
+    sent = {m.get_type() for m in rig.tx}
+    assert "SET_POSITION_TARGET_LOCAL_NED" not in sent and "COMMAND_LONG" not in sent
+    assert rig.vehicle.truth.mode in ("AUTO.LOITER", "LOITER")  # never fought
+    rig.link.finish()  # the pilot stays in charge
+    rig.run_for(2.0)
+    assert rig.link.phase == Phase.PILOT and "COMMAND_LONG" not in {m.get_type() for m in rig.tx}
+
+
+def test_pilot_hands_back_guided():
+    rig = Rig("ardupilot")
+    ready(rig)
+    pilot = Pilot(rig)
+    pilot.set_mode((1, 5, 0))
+    assert rig.run_until(lambda r: r.link.phase == Phase.PILOT, 3.0)
+    pilot.set_mode((1, 4, 0))
+    assert rig.run_until(lambda r: r.link.phase == Phase.READY, 3.0)
+    assert any("handed back" in e.text for e in rig.link.events)
+
+
+def test_heartbeat_loss_one_way_holds_and_resumes():
+    rig = Rig("px4")
+    ready(rig)
+    rig.run_for(2.0)
+    here = rig.vehicle.truth.position_enu.copy()
+    real_recv = rig.link.transport.recv
+    rig.link.transport.recv = lambda: real_recv() and b""  # we hear nothing
+    assert rig.run_until(lambda r: r.link.phase == Phase.LINK_LOST, 5.0)
+    assert any("heartbeat lost" in e.text for e in rig.link.events)
+    rig.run_for(3.0)
+    assert rig.vehicle.truth.mode == "OFFBOARD"  # our hold stream kept OFFBOARD alive
+    assert np.linalg.norm(rig.vehicle.truth.position_enu - here) < 0.1
+    rig.link.transport.recv = real_recv
+    assert rig.run_until(lambda r: r.link.phase == Phase.READY, 3.0)
+    assert any("resuming READY" in e.text for e in rig.link.events)
+
+
+@pytest.mark.parametrize("retake", [False, True])
+def test_two_way_outage_px4_failsafe(retake):
+    rig = Rig("px4", retake_after_failsafe=retake)
+    ready(rig)
+    rig.cut = True
+    assert rig.run_until(lambda r: r.link.phase == Phase.LINK_LOST, 5.0)
+    rig.run_for(1.0)
+    assert rig.vehicle.truth.mode == "AUTO.LOITER"  # the autopilot's offboard-loss failsafe
+    rig.cut = False
+    if retake:
+        assert rig.run_until(lambda r: r.link.phase == Phase.READY, 6.0), rig.link.events
+        assert rig.vehicle.truth.mode == "OFFBOARD"
+    else:
+        assert rig.run_until(lambda r: r.link.phase == Phase.PILOT, 3.0)
+        rig.run_for(2.0)
+        assert rig.vehicle.truth.mode != "OFFBOARD"
+
+
+def test_arming_refusal_is_reported():
+    rig = Rig("ardupilot", command_tries=2)
+    rig.vehicle.battery.remaining = 0.01  # honest pre-arm refusal
+    rig.link.start()
+    rig.run_for(8.0)
+    assert rig.link.phase == Phase.PREFLIGHT
+    assert rig.link.state.error and "ARM" in rig.link.state.error
+    assert rig.link.stats.commands_denied >= 1
