@@ -26,8 +26,10 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+import open3d as o3d
 from kiss_icp.config import KISSConfig
 from kiss_icp.kiss_icp import KissICP
+from kiss_icp.voxelization import voxel_down_sample
 
 from fp_flight.perception.filters import FilterCounts, filter_scan
 from fp_flight.perception.scan import Scan
@@ -42,7 +44,14 @@ class OdometryConfig:
     (about 3x faster than KISS-ICP's defaults at the same accuracy); ``scan_period_s`` the
     sweep duration; ``max_speed`` m/s and ``max_turn_rate`` rad/s beyond which a registered
     motion is a divergence; ``min_points`` valid points needed to register;
-    ``max_threads`` KISS-ICP threads (1 = one core).
+    ``max_threads`` KISS-ICP threads (1 = one core); ``horizontal_thinning`` m, the spacing
+    horizontal-surface points are thinned to before registration (0 = off; see
+    :meth:`LidarOdometry._thin_horizontal`); ``dense_source`` registers the 0.5 * voxel
+    downsampled scan instead of KISS-ICP's 1.5 * voxel one (thin trunks keep enough
+    points); ``initial_threshold`` m, ``min_motion_th`` m, ``fixed_threshold`` m: KISS-ICP's
+    adaptive correlation threshold. KISS-ICP's defaults (2 m initial threshold, updated
+    only above 0.1 m of motion per scan, which is exactly 1 m/s at 10 Hz) matched trunks
+    6 m apart and drifted 3-5 % in the emulated sparse forest; these settings gave 0.5 %.
     """
 
     max_range: float = 10.0
@@ -56,6 +65,11 @@ class OdometryConfig:
     max_speed: float = 5.0
     max_turn_rate: float = 3.0
     min_points: int = 200
+    horizontal_thinning: float = 1.0
+    dense_source: bool = True
+    initial_threshold: float = 0.5
+    min_motion_th: float = 0.02
+    fixed_threshold: float | None = None
     max_threads: int = 1
 
     def __post_init__(self) -> None:
@@ -75,6 +89,9 @@ class OdometryConfig:
         cfg.registration.convergence_criterion = self.convergence_criterion
         cfg.registration.max_num_iterations = self.max_num_iterations
         cfg.registration.max_num_threads = self.max_threads
+        cfg.adaptive_threshold.initial_threshold = self.initial_threshold
+        cfg.adaptive_threshold.min_motion_th = self.min_motion_th
+        cfg.adaptive_threshold.fixed_threshold = self.fixed_threshold
         return cfg
 
 
@@ -98,6 +115,7 @@ class OdometryResult:
     stamp_ns: int
     points_world: np.ndarray = field(repr=False)
     counts: FilterCounts | None = None
+    icp_ms: float = 0.0
 
     @property
     def origin_world(self) -> np.ndarray:
@@ -134,9 +152,13 @@ class LidarOdometry:
             return self._reject(prediction, stamp, f"too few points ({len(clean)})", counts, t0)
         if self._last_stamp_ns is not None and stamp <= self._last_stamp_ns:
             return self._reject(kiss.last_pose, stamp, "scan older than the last", counts, t0)
+        t_icp = time.perf_counter()
         norm_t = np.clip(clean.times / cfg.scan_period_s, 0.0, 1.0)
         frame = kiss.preprocessor.preprocess(clean.points, norm_t, kiss.last_delta)
         source, frame_down = kiss.voxelize(frame)
+        if self.config.dense_source:
+            source = frame_down
+        source = self._thin_horizontal(source, prediction)
         sigma = kiss.adaptive_threshold.get_threshold()
         new_pose = kiss.registration.align_points_to_map(
             points=source,
@@ -153,14 +175,40 @@ class LidarOdometry:
         kiss.local_map.update(frame_down, new_pose)
         kiss.last_delta = np.linalg.inv(kiss.last_pose) @ new_pose
         kiss.last_pose = new_pose
+        icp_ms = _ms(t_icp)
         self._last_stamp_ns = stamp
         self.n_registered += 1
         pose_world = self.T_world_start @ new_pose
         mapped = np.vstack([frame, clean.beyond]) if len(clean.beyond) else frame
         points_world = mapped @ pose_world[:3, :3].T + pose_world[:3, 3]
         return OdometryResult(
-            pose_world, True, None, int(source.shape[0]), _ms(t0), stamp, points_world, counts
+            pose_world,
+            True,
+            None,
+            int(source.shape[0]),
+            _ms(t0),
+            stamp,
+            points_world,
+            counts,
+            icp_ms,
         )
+
+    def _thin_horizontal(self, source: np.ndarray, prediction: np.ndarray) -> np.ndarray:
+        """Thin points on horizontal surfaces (ground, floors) to one per
+        ``horizontal_thinning`` metres. Point-to-point ICP on a densely sampled flat ground
+        resists sliding along it and, with ground points outnumbering trunks 5:1, freezes
+        the horizontal estimate; a few ground points still pin height, roll and pitch."""
+        cell = self.config.horizontal_thinning
+        if cell <= 0 or source.shape[0] < 10:
+            return source
+        up = (self.T_world_start @ prediction)[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(source))
+        pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(8))
+        flat = np.abs(np.asarray(pcd.normals) @ up) > 0.95
+        if not flat.any():
+            return source
+        kept = voxel_down_sample(source[flat], cell)
+        return np.vstack([source[~flat], kept])
 
     def _implausible(self, new_pose: np.ndarray, stamp: int) -> str | None:
         if not np.all(np.isfinite(new_pose)):
