@@ -14,9 +14,10 @@ Approximations (to run in tens of ms for N = 500 on a 50 m forest):
   default); a block counts as seen, with all its unknown cells, when its centre is within the
   sensor's range and field of view of a sensor position.
 * Path sampling: sensor positions are the viewpoint itself (heading = its yaw) and path cells
-  every ``spacing`` m (range / 2 by default) back to the start (heading = direction of
-  travel). Samples sit at path depths that are multiples of the step count, so paths sharing
-  a prefix share their samples, and the visibility of each sampled cell is computed once.
+  every ``spacing`` m (range / 2 by default) back to, not including, the start (heading =
+  direction of travel; what the drone sees from where it is is not gained by moving).
+  Samples sit at path depths that are multiples of the step count, so paths sharing a prefix
+  share their samples, and the visibility of each sampled cell is computed once.
 * No occlusion: known cells and trunks do not hide the unknown behind them.
 """
 
@@ -53,7 +54,8 @@ class SensorModel:
 @dataclass(frozen=True)
 class GainResult:
     """``gains`` (N,) bits, ``distances`` (N,) routed path length m (inf unreachable),
-    ``samples`` (N,) sensor positions used per viewpoint (0 when unreachable)."""
+    ``samples`` (N,) sensor positions used per viewpoint: the viewpoint and the path samples
+    (0 when unreachable)."""
 
     gains: np.ndarray
     distances: np.ndarray
@@ -145,20 +147,20 @@ def information_gain(
         if np.array_equal(nxt, chain[-1]):
             break
         chain.append(nxt)
-    path_cells = np.stack(chain, axis=1)  # (R, S): goal-side first, start last (repeats)
+    path_cells = np.stack(chain, axis=1)  # (R, S): goal side first, then the start repeats
     uniq, inv = np.unique(path_cells, return_inverse=True)
     inv = inv.reshape(path_cells.shape)
     sens = cost_field.centres(uniq)
-    heading_from = cost_field.centres(jump_k[uniq])
-    step = sens - heading_from
-    headings = np.arctan2(step[:, 1], step[:, 0])
+    step = sens - cost_field.centres(jump_k[uniq])
+    headings = np.arctan2(step[:, 1], step[:, 0])  # direction of travel into each sample
 
     vis_path = _visible(sens, headings, centres, sensor)  # (U, B)
-    vis_goal = _visible(pos[reach], yaws[reach], centres, sensor)  # (R, B)
-    seen = vis_goal.copy()
+    # the start is where the drone is: what it sees from there is not gained by moving
+    vis_path[depth[uniq] == 0] = False
+    seen = _visible(pos[reach], yaws[reach], centres, sensor)  # (R, B), at the viewpoints
     for s in range(path_cells.shape[1]):
         seen |= vis_path[inv[:, s]]
     gains[reach] = (seen @ counts) * UNKNOWN_CELL_BITS
     # distinct samples: the viewpoint plus distinct path cells (the start repeats at the end)
-    samples[reach] = 2 + np.count_nonzero(path_cells[:, 1:] != path_cells[:, :-1], axis=1)
+    samples[reach] = 1 + np.count_nonzero(depth[path_cells] > 0, axis=1)
     return GainResult(gains, distances, samples)

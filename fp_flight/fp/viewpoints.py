@@ -5,7 +5,8 @@ candidates are c_f - d * h_f for the back-off distances d in ``offsets`` (tried 
 with h_f the horizontal part of u_f (normalised; zero when u_f is vertical, so the candidate
 is the frontier itself) and z clipped into the mission's altitude band. The first candidate
 that lies in the crop, in a FREE voxel, with no OCCUPIED voxel centre within ``clearance``
-(m) is the viewpoint; frontiers without one get none. Yaw (rad, ENU, from +x, CCW) points
+(m) of it (checked conservatively: within clearance + half a voxel diagonal of its voxel's
+centre) is the viewpoint; frontiers without one get none. Yaw (rad, ENU, from +x, CCW) points
 along h_f towards the unknown (0 when h_f is zero).
 
 Inputs are a dense crop of the map (``origin`` (3,) world min corner, ``states`` (X, Y, Z)
@@ -77,7 +78,8 @@ def generate_viewpoints(
     inside = np.all((idx >= 0) & (idx < shape), axis=2)
     idx_c = np.where(inside[..., None], idx, 0)
     ok = inside & (states[idx_c[..., 0], idx_c[..., 1], idx_c[..., 2]] == FREE)
-    ball = _ball_offsets(clearance / voxel)
+    # a candidate is anywhere in its voxel: half a voxel diagonal more keeps the clearance
+    ball = _ball_offsets(clearance / voxel + np.sqrt(3) / 2)
     # clearance: gather the states of every voxel in the ball around each candidate
     near = idx_c[:, :, None, :] + ball[None, None]
     near_in = np.all((near >= 0) & (near < shape), axis=3)
