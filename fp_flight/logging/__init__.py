@@ -3,6 +3,7 @@
 * :class:`LogWriter` - thread-safe writer, background encoding, flushed every second.
 * :mod:`fp_flight.logging.topics` - the topic catalogue (names, schemas, contents).
 * :mod:`fp_flight.logging.schemas` - JSON schemas of every message type.
+* :mod:`fp_flight.logging.messages` - builders of the project messages (setpoint, ...).
 * :mod:`fp_flight.logging.scene` - builders of ``foxglove.SceneEntity`` markers.
 * :class:`LogReader` - tolerant reading of complete or truncated logs.
 * :func:`run_metadata`, :func:`mission_message` - what the log says about its run.

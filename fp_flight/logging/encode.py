@@ -1,9 +1,9 @@
 """Encoding of log messages: JSON with numpy support, NaN sanitising, Foxglove pieces.
 
 JSON has no NaN or infinity: non-finite floats become ``null`` and are counted. numpy
-scalars and arrays are converted to plain numbers and lists. Point clouds are packed
-little-endian float32 (plus optional uint8 RGBA) and base64-encoded, as the JSON encoding
-of ``foxglove.PointCloud`` requires.
+scalars and arrays are converted to plain numbers and lists, bytes to base64 text. Point
+clouds are packed little-endian float32 (plus optional uint8 RGBA) and base64-encoded, as
+the JSON encoding of ``foxglove.PointCloud`` requires.
 """
 
 from __future__ import annotations
@@ -21,6 +21,8 @@ UINT8 = 1
 
 
 def _np_default(obj: Any) -> Any:
+    if isinstance(obj, bytes | bytearray | memoryview):
+        return b64(bytes(obj))
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     if isinstance(obj, np.generic):
@@ -45,7 +47,9 @@ def _sanitise(obj: Any, count: list[int]) -> Any:
         return _sanitise(obj.tolist(), count)
     if isinstance(obj, np.generic):
         return _sanitise(obj.item(), count)
-    if isinstance(obj, str | bytes | bool | int) or obj is None:
+    if isinstance(obj, bytes | bytearray | memoryview):
+        return b64(bytes(obj))
+    if isinstance(obj, str | bool | int) or obj is None:
         return obj
     if isinstance(obj, Sequence | set | frozenset):
         return [_sanitise(v, count) for v in obj]

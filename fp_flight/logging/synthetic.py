@@ -91,6 +91,8 @@ def write_synthetic_log(path: str | Path, cfg: SyntheticFlight = SyntheticFlight
     counters = np.zeros((cfg.drones, 5), dtype=np.int64)
     log.write(topics.MISSION, "fp_flight.Mission", mission_message(mission), 0)
     log.text(0, "info", "mission", f"synthetic flight of {cfg.drones} drones")
+    for i in range(cfg.drones):
+        log.transform(0, topics.body_frame(i), topics.lidar_frame(i), (0.0, 0.0, 0.1))
     scan_every = max(1, round(cfg.scan_period_s * TICK_HZ))
     map_every = max(1, round(cfg.map_period_s * TICK_HZ))
     seen = np.zeros(len(trees), dtype=bool)

@@ -35,7 +35,7 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from fp_flight.logging import topics
-from fp_flight.logging.encode import b64, pack_points, pose, quat, stamp, to_json, vec3
+from fp_flight.logging.encode import pack_points, pose, quat, stamp, to_json, vec3
 from fp_flight.logging.schemas import SCHEMAS, schema_bytes
 
 LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
@@ -116,6 +116,7 @@ class LogWriter:
         self._closing = False
         self._closed = False
         self._reported_drops = 0
+        self._catalogue: dict[str, str] = {}
         self._schema_ids: dict[str, int] = {}
         self._channel_ids: dict[tuple[str, str], int] = {}
         self._validators: dict[str, Any] | None = {} if validate else None
@@ -161,6 +162,20 @@ class LogWriter:
             if len(self._queue) * 2 > self._max_queue:
                 self._cond.notify()
         return True
+
+    def message(self, topic: str, t_ns: int, message: Mapping[str, Any]) -> bool:
+        """``write`` with the schema the topic catalogue gives ``topic`` (see
+        :mod:`fp_flight.logging.topics`; build messages with
+        :mod:`fp_flight.logging.messages`). ``ValueError`` for a topic not in the catalogue.
+        """
+        schema = self._catalogue.get(topic)
+        if schema is None:
+            schema = topics.schema_for(topic) if isinstance(topic, str) else None
+            if schema is None:
+                raise ValueError(f"log topic {topic!r} is not in the topic catalogue; "
+                                 "use write() with a schema")
+            self._catalogue[topic] = schema
+        return self.write(topic, schema, message, t_ns)
 
     def pose(self, topic: str, t_ns: int, position: Sequence[float] | np.ndarray,
              quat_xyzw: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0, 1.0),
@@ -306,8 +321,6 @@ class LogWriter:
     def _write_item(self, item: _Item) -> int | None:
         """Encode and write one message; the number of NaNs replaced, None if dropped."""
         msg = item.message
-        if isinstance(msg, Mapping) and isinstance(msg.get("data"), bytes | bytearray):
-            msg = {**msg, "data": b64(bytes(msg["data"]))}
         try:
             data, n_nan = to_json(msg)
         except (TypeError, ValueError, RecursionError):
