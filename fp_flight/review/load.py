@@ -17,7 +17,7 @@ import numpy as np
 from fp_flight.logging import topics
 from fp_flight.logging.encode import unpack_points
 from fp_flight.logging.reader import LogReader
-from fp_flight.mission import MissionError, mission_from_dict
+from fp_flight.mission import Mission, MissionError, mission_from_dict
 
 _SKIP = {"scan", "frontiers", "viewpoints", "target", "path", "tf", "events"}
 
@@ -123,6 +123,18 @@ def _effective(weights: list[Any]) -> float:
     return float(np.exp(-(w * np.log(w)).sum()))
 
 
+def _metadata_mission(meta: dict[str, str]) -> Mission | None:
+    """The mission in the ``fp-flight`` metadata record (TOML text or JSON), if readable."""
+    text = meta.get("mission", "").strip()
+    if not text:
+        return None
+    try:
+        data = json.loads(text) if text.startswith("{") else tomllib.loads(text)
+        return mission_from_dict(data, "log metadata") if isinstance(data, dict) else None
+    except (ValueError, MissionError):   # TOMLDecodeError and JSONDecodeError are ValueErrors
+        return None
+
+
 def _limits(mission_msg: dict[str, Any] | None, meta: dict[str, str]) -> Limits:
     if mission_msg:
         lim = Limits(source="/mission")
@@ -138,12 +150,8 @@ def _limits(mission_msg: dict[str, Any] | None, meta: dict[str, str]) -> Limits:
         lim.planner = str(mission_msg.get("planner", ""))
         lim.fp = bool(mission_msg["fp"]) if "fp" in mission_msg else None
         return lim
-    text = meta.get("mission", "")
-    if text:
-        try:
-            m = mission_from_dict(tomllib.loads(text), "log metadata")
-        except (tomllib.TOMLDecodeError, MissionError):
-            return Limits()
+    m = _metadata_mission(meta)
+    if m is not None:
         lo, hi = m.world.bounds()
         return Limits(m.limits.v_max, m.limits.a_max, m.limits.min_separation,
                       m.success.coverage, lo, hi, m.planner.kind, m.planner.fp,
@@ -232,6 +240,9 @@ def load_flight(path: str | Path) -> Flight:
         n_team = min(int((mission_msg or {}).get("team_size") or 0), 64)
     except (TypeError, ValueError):
         n_team = 0
+    meta_mission = _metadata_mission(meta)
+    if not n_team and meta_mission is not None:
+        n_team = meta_mission.team.count
     indices = sorted({i for (i, _k) in rows if i is not None} | set(scans) | set(last_map)
                      | set(resp) | set(mav) | set(range(n_team)))
     drones = {i: _drone(i, rows, modes.get(i, []), t_end * 1e-9) for i in indices}
@@ -253,7 +264,8 @@ def load_flight(path: str | Path) -> Flight:
     for i, n in scans.items():
         drones[i].scans = n
     ct, team, per = _coverage(cov_rows, len(indices))
-    name = meta.get("mission_name") or (mission_msg or {}).get("name") or Path(path).stem
+    name = (meta.get("mission_name") or (mission_msg or {}).get("name")
+            or (meta_mission.name if meta_mission else "") or Path(path).stem)
     return Flight(Path(path), str(name), reader.metadata, limits, reader.truncated,
                   reader.problem, t_end * 1e-9, drones, ct, team, per, logs, counts, bad)
 

@@ -149,3 +149,18 @@ def test_malformed_and_nan_messages_do_not_break_review(tmp_path: Path) -> None:
     s = json.loads((tmp_path / "r" / "summary.json").read_text())["flights"][0]
     assert s["unparsed_messages"] >= 1
     assert s["per_drone"][0]["path_length_m"] == pytest.approx(3.9, abs=0.3)
+
+
+def test_limits_and_name_come_from_metadata_mission_json(tmp_path: Path) -> None:
+    from fp_flight.mission import mission_from_dict
+
+    mission = mission_from_dict({"name": "hall-run", "limits": {"v_max": 0.7},
+                                 "team": {"count": 3}}, "test")
+    path = tmp_path / "lead.mcap"
+    with LogWriter(path, metadata={"mission": json.dumps(mission.to_toml_dict()),
+                                   "seed": "4"}) as log:
+        for k in range(30):
+            log.pose("/uav0/pose", k * 100_000_000, (k * 0.05, 0, 1))
+    _, (s,) = review_logs([path], str(tmp_path))
+    assert s["flight"] == "hall-run" and s["drones"] == 3 and s["seed"] == "4"
+    assert s["limits"]["v_max"] == 0.7 and s["limits"]["source"] == "metadata mission"
