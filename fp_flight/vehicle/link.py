@@ -238,6 +238,10 @@ class VehicleLink:
         self._send_target(sp.position, sp.velocity, sp.yaw_deg)
         return True
 
+    def close(self) -> None:
+        """Close the transport."""
+        self.transport.close()
+
     def update(self) -> None:
         """Read everything pending, advance the state machine, send what is due."""
         now = self.clock.now_ns()
@@ -304,10 +308,18 @@ class VehicleLink:
             self._control_mode_seen = True
 
     def _on_local_position_ned(self, msg: Any, now: int) -> None:
-        self.state.position = self.frame.to_enu(np.array([msg.x, msg.y, msg.z]))
-        self.state.velocity = ned_to_enu_vector(np.array([msg.vx, msg.vy, msg.vz]))
+        p = np.array([msg.x, msg.y, msg.z])
+        v = np.array([msg.vx, msg.vy, msg.vz])
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
+            self.stats.bad_messages += 1  # out-of-range telemetry: keep the last good state
+            return
+        self.state.position = self.frame.to_enu(p)
+        self.state.velocity = ned_to_enu_vector(v)
 
     def _on_attitude(self, msg: Any, now: int) -> None:
+        if not math.isfinite(msg.yaw):
+            self.stats.bad_messages += 1
+            return
         self.state.yaw_deg = ned_yaw_rad_to_enu_deg(msg.yaw)
 
     def _on_extended_sys_state(self, msg: Any, now: int) -> None:

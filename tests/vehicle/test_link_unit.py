@@ -4,6 +4,8 @@ import os
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from fp_flight.clock import ManualClock
@@ -149,3 +151,45 @@ def test_heartbeat_timeout_is_link_lost_and_back():
     pipe.send(ap.take())
     link.update()
     assert link.phase == Phase.PREFLIGHT and link.state.connected
+
+
+def test_nonfinite_telemetry_is_dropped_and_counted():
+    link, pipe, clock = make()
+    ap = Peer()
+    px4_heartbeat(ap)
+    ap.mav.local_position_ned_send(0, 1.0, 2.0, -3.0, 0.0, 0.0, 0.0)
+    ap.mav.local_position_ned_send(0, float("nan"), 2.0, -3.0, 0.0, float("inf"), 0.0)
+    ap.mav.attitude_send(0, 0.0, 0.0, float("nan"), 0.0, 0.0, 0.0)
+    pipe.send(ap.take())
+    link.update()
+    assert np.allclose(link.state.position, [12.0, 21.0, 3.5])
+    assert np.isfinite(link.state.yaw_deg)
+    assert link.stats.bad_messages == 2
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(["lpos", "att", "ack", "hb", "text", "junk"]),
+                          st.lists(st.floats(allow_nan=True, allow_infinity=True, width=32),
+                                   min_size=7, max_size=7),
+                          st.integers(0, 2**32 - 1)), max_size=30))
+def test_fuzzed_messages_never_raise(items):
+    link, pipe, clock = make()
+    link.start()
+    ap = Peer()
+    for kind, f, n in items:
+        if kind == "lpos":
+            ap.mav.local_position_ned_send(n, *f[:6])
+        elif kind == "att":
+            ap.mav.attitude_send(n, *f[:6])
+        elif kind == "ack":
+            ap.mav.command_ack_send(n % 65536, n % 256)
+        elif kind == "hb":
+            ap.mav.heartbeat_send(n % 40, n % 20, n % 256, n, n % 9)
+        elif kind == "text":
+            ap.mav.statustext_send(n % 8, b"x" * (n % 50))
+        else:
+            ap.out += n.to_bytes(4, "little") * 3
+        pipe.send(ap.take())
+        clock.advance(100_000_000)
+        link.update()
+    assert np.all(np.isfinite(link.state.position)) and np.isfinite(link.state.yaw_deg)
