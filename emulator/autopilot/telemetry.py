@@ -83,9 +83,11 @@ class TelemetryBuilder:
 
     def sys_status(self) -> M.MAVLink_message:
         v, b = self.v, self.v.battery
-        health = SENSORS if not v.crashed else 0
+        present = SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK
+        health = 0 if v.crashed else SENSORS | (
+            M.MAV_SYS_STATUS_PREARM_CHECK if v.armed or v.arm_refusal() is None else 0)
         return M.MAVLink_sys_status_message(
-            SENSORS, SENSORS, health, 250, int(b.voltage * 1000), int(b.current_a * 100),
+            present, present, health, 250, int(b.voltage * 1000), int(b.current_a * 100),
             int(round(b.remaining * 100)), 0, 0, 0, 0, 0, 0)
 
     def extended_sys_state(self) -> M.MAVLink_message:

@@ -261,6 +261,10 @@ class Vehicle:
             return M.MAV_LANDED_STATE_LANDING
         return M.MAV_LANDED_STATE_IN_AIR
 
+    def arm_refusal(self) -> str | None:
+        """Why arming would be refused now (pre-arm checks), or None."""
+        return commands.arm_refusal(self)
+
     def target_echo(self) -> tuple | None:
         if self.target is None or self.mode.behaviour not in ("offboard", "guided"):
             return None

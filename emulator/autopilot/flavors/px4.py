@@ -39,8 +39,7 @@ class PX4Rules(FlavorRules):
         ModeSpec("AUTO.LOITER", px4_custom_mode(MAIN_AUTO, SUB_LOITER), "hold", _AUTO),
         ModeSpec("AUTO.MISSION", px4_custom_mode(MAIN_AUTO, SUB_MISSION), "mission", _AUTO),
         ModeSpec("AUTO.RTL", px4_custom_mode(MAIN_AUTO, SUB_RTL), "rtl", _AUTO, armable=False),
-        ModeSpec("AUTO.LAND", px4_custom_mode(MAIN_AUTO, SUB_LAND), "land", _AUTO,
-                 armable=False),
+        ModeSpec("AUTO.LAND", px4_custom_mode(MAIN_AUTO, SUB_LAND), "land", _AUTO),
         ModeSpec("OFFBOARD", px4_custom_mode(MAIN_OFFBOARD), "offboard", _AUTO),
     )
     initial_mode = "AUTO.LOITER"
