@@ -51,7 +51,8 @@ class Overlap:
 
 def crossings(ta: np.ndarray, a: np.ndarray, tb: np.ndarray, b: np.ndarray,
               block: int = 1024) -> np.ndarray:
-    """Proper intersections of polylines ``a`` (N, 2) and ``b`` (M, 2), top-down.
+    """Crossings of polylines ``a`` (N, 2) and ``b`` (M, 2), top-down (collinear
+    overlaps do not count).
 
     Returns (K, 4) rows (x, y, time on a, time on b) for every pair of crossing segments.
     """
@@ -72,7 +73,8 @@ def crossings(ta: np.ndarray, a: np.ndarray, tb: np.ndarray, b: np.ndarray,
         o2 = orient(b0[None], db[None], a1)
         o3 = orient(a0, da, b0[None])
         o4 = orient(a0, da, b1[None])
-        hit = (o1 * o2 < 0) & (o3 * o4 < 0)
+        # half-open sign test: a crossing through a vertex counts once, not 0 or 2 times
+        hit = ((o1 > 0) != (o2 > 0)) & ((o3 > 0) != (o4 > 0))
         ia, ib = np.nonzero(hit)
         if not ia.size:
             continue
