@@ -9,7 +9,8 @@ receiver keeps, per (source, block), the value with the highest source version
 Wire format (little endian)::
 
     b"FPMD" | u16 format | f64 voxel (m) | i32 sender | i64 sender_version | u32 n_layers
-    | u32 crc32(payload) | u32 len(payload) | zstd(payload)
+    | u32 crc32(header with this field zeroed, then payload) | u32 len(payload)
+    | u32 len(zstd(payload)) | zstd(payload)
     payload = for each layer: i32 source | u32 K | K*3 i32 block coords | K i64 versions
               | K*512 i8 quantised log-odds (-128 = never observed by that source)
 
@@ -32,9 +33,9 @@ UNOBSERVED = -128  # layer value of a voxel the source never observed
 LOG_ODDS_MIN_Q = -40  # quantised clamping bounds (units of LOG_ODDS_QUANTUM)
 LOG_ODDS_MAX_Q = 70
 MAX_BLOCK_COORD = 1 << 20
-_HEADER = struct.Struct("<4sHdiqIII")
+_HEADER = struct.Struct("<4sHdiqIIII")
 _LAYER_HEAD = struct.Struct("<iI")
-_MAX_PAYLOAD = 1 << 30
+_MAX_PAYLOAD = 1 << 28
 
 
 @dataclass(frozen=True)
@@ -78,17 +79,11 @@ class MapDelta:
             parts.append(np.ascontiguousarray(layer.values, dtype=np.int8).tobytes())
         payload = b"".join(parts)
         packed = zstandard.ZstdCompressor(level=level).compress(payload)
-        head = _HEADER.pack(
-            MAGIC,
-            FORMAT_VERSION,
-            float(self.voxel),
-            int(self.sender),
-            int(self.sender_version),
-            len(self.layers),
-            zlib.crc32(payload),
-            len(payload),
-        )
-        return head + packed
+        fields = (float(self.voxel), int(self.sender), int(self.sender_version), len(self.layers))
+        sizes = (len(payload), len(packed))
+        head = _HEADER.pack(MAGIC, FORMAT_VERSION, *fields, 0, *sizes)
+        crc = zlib.crc32(payload, zlib.crc32(head))
+        return _HEADER.pack(MAGIC, FORMAT_VERSION, *fields, crc, *sizes) + packed
 
     @classmethod
     def from_bytes(cls, data: bytes) -> MapDelta:
@@ -98,9 +93,8 @@ class MapDelta:
         data = bytes(data)
         if len(data) < _HEADER.size:
             raise ValueError("map delta too short")
-        magic, fmt, voxel, sender, sender_version, n_layers, crc, n_payload = _HEADER.unpack_from(
-            data
-        )
+        head = _HEADER.unpack_from(data)
+        magic, fmt, voxel, sender, sender_version, n_layers, crc, n_payload, n_packed = head
         if magic != MAGIC:
             raise ValueError("not a map delta (bad magic)")
         if fmt != FORMAT_VERSION:
@@ -109,13 +103,16 @@ class MapDelta:
             raise ValueError("map delta has a bad voxel size")
         if sender_version < 0 or n_payload > _MAX_PAYLOAD:
             raise ValueError("map delta header out of range")
+        if len(data) != _HEADER.size + n_packed:
+            raise ValueError("map delta length does not match its header")
         try:
             payload = zstandard.ZstdDecompressor().decompress(
                 data[_HEADER.size :], max_output_size=n_payload
             )
         except zstandard.ZstdError as exc:
             raise ValueError(f"map delta does not decompress: {exc}") from None
-        if len(payload) != n_payload or zlib.crc32(payload) != crc:
+        zeroed = _HEADER.pack(*head[:6], 0, n_payload, n_packed)
+        if len(payload) != n_payload or zlib.crc32(payload, zlib.crc32(zeroed)) != crc:
             raise ValueError("map delta checksum mismatch")
         layers = []
         off = 0

@@ -335,13 +335,25 @@ class VoxelMap:
         slots = self._blocks_in(lo, hi)
         rows, lin = np.nonzero(mask_fn(self._state[slots]))
         idx = self._coords[slots[rows]] * BLOCK + _LOCAL[lin]
-        centers = (idx + 0.5) * self.voxel
-        keep = np.ones(len(centers), bool)
+        keep = np.ones(len(idx), bool)
+        i0, i1 = self._index_range(lo, hi)
         if lo is not None:
-            keep &= np.all(centers >= np.asarray(lo, np.float64), 1)
+            keep &= np.all(idx >= i0, 1)
         if hi is not None:
-            keep &= np.all(centers <= np.asarray(hi, np.float64), 1)
-        return centers[keep]
+            keep &= np.all(idx < i1, 1)
+        return (idx[keep] + 0.5) * self.voxel
+
+    def _index_range(
+        self, lo: np.ndarray | None, hi: np.ndarray | None
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Voxel index range [i0, i1) of the voxels whose centres lie in [lo, hi] (1e-9
+        voxel tolerance, so centres on the boundary count)."""
+        i0 = None if lo is None else np.ceil(np.asarray(lo, np.float64) / self.voxel - 0.5 - 1e-9)
+        i1 = None if hi is None else np.floor(np.asarray(hi, np.float64) / self.voxel - 0.5 + 1e-9)
+        return (
+            None if i0 is None else i0.astype(np.int64),
+            None if i1 is None else i1.astype(np.int64) + 1,
+        )
 
     def known_centers(
         self, lo: np.ndarray | None = None, hi: np.ndarray | None = None
@@ -363,8 +375,7 @@ class VoxelMap:
         and map index ``round(origin / voxel - 0.5) + (i, j, k)``."""
         lo = np.asarray(lo, np.float64)
         hi = np.asarray(hi, np.float64)
-        i0 = np.ceil(lo / self.voxel - 0.5).astype(np.int64)
-        i1 = np.floor(hi / self.voxel - 0.5).astype(np.int64) + 1
+        i0, i1 = self._index_range(lo, hi)
         shape = np.maximum(i1 - i0, 0)
         out = np.zeros(tuple(int(s) for s in shape), np.int8)
         if out.size:
