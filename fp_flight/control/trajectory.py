@@ -7,9 +7,12 @@ velocity at constant speed with ``|a| = a_max``, cutting the corner by at most
 ``corner_cut`` metres. The velocity is continuous, so between any two sample times
 ``|v(t2) - v(t1)| <= a_max |t2 - t1|`` whatever the sampling rate; ``|v| <= v_max`` and
 ``|v_z| <= vz_max`` everywhere; the yaw turns from the start yaw to the goal yaw at no
-more than ``yaw_rate_max``. It starts and ends at rest. Sampling is stateless:
-``trajectory.sample(t_ns)`` for any time (before the start: the start; after the end:
-the goal).
+more than ``yaw_rate_max``. It ends at rest; it starts at rest, or, when replanning in
+flight, with the part of ``start_velocity`` that points along the first segment (as much
+of it as the limits allow), so that a new trajectory continuing in the same direction
+does not stop and restart; any remaining mismatch is for the setpoint limiter to smooth.
+Sampling is stateless: ``trajectory.sample(t_ns)`` for any time (before the start: the
+start; after the end: the goal).
 """
 
 from __future__ import annotations
@@ -67,10 +70,12 @@ class Trajectory:
     @classmethod
     def along(cls, path: np.ndarray, start_time_ns: int,
               limits: LimitsConfig | TrajectoryLimits, start_yaw_deg: float = 0.0,
-              end_yaw_deg: float | None = None) -> Trajectory:
+              end_yaw_deg: float | None = None,
+              start_velocity: np.ndarray | None = None) -> Trajectory:
         """The fastest trajectory of this kind along ``path`` ((K,3) waypoints, world ENU,
-        K >= 1), starting at rest at ``start_time_ns`` and ending at rest at the last
-        waypoint. The yaw turns towards ``end_yaw_deg`` (None: keep the start yaw)."""
+        K >= 1), from ``start_time_ns`` to rest at the last waypoint. ``start_velocity``
+        (m/s, world ENU; None = at rest) sets the initial speed along the first segment.
+        The yaw turns towards ``end_yaw_deg`` (None: keep the start yaw)."""
         lim = limits if isinstance(limits, TrajectoryLimits) else TrajectoryLimits.from_limits(
             limits)
         pts = np.asarray(path, dtype=float).reshape(-1, 3)
@@ -87,6 +92,10 @@ class Trajectory:
         du = np.zeros(n)
         du[1:-1] = np.linalg.norm(u[1:] - u[:-1], axis=1)
         c = np.zeros(n)  # speed through each waypoint
+        if start_velocity is not None and n > 1:
+            v0 = np.asarray(start_velocity, dtype=float).reshape(3)
+            if np.all(np.isfinite(v0)):
+                c[0] = min(max(float(v0 @ u[0]), 0.0), v_seg[0])
         for j in range(1, n - 1):
             cap = min(v_seg[j - 1], v_seg[j])
             if du[j] > 1e-12:
@@ -169,7 +178,7 @@ class Trajectory:
         if len(ts) < 2 or t >= ts[-1]:
             p, v = self.goal, np.zeros(3)
         elif t <= 0:
-            p, v = self._p0[0], np.zeros(3)
+            p, v = self._p0[0], self._v0[0]
         else:
             i = int(np.searchsorted(ts, t, side="right")) - 1
             tau = t - ts[i]
@@ -190,6 +199,6 @@ class Trajectory:
         p = self._p0[i] + self._v0[i] * tau + 0.5 * self._acc[i] * tau * tau
         v = self._v0[i] + self._acc[i] * tau
         before, after = t <= 0, t >= ts[-1]
-        p[before], v[before] = self._p0[0], 0.0
+        p[before], v[before] = self._p0[0], self._v0[0]
         p[after], v[after] = self.goal, 0.0
         return p, v

@@ -96,9 +96,35 @@ def test_samples_pass_the_limiter_unchanged_at_20hz():
 
 @settings(max_examples=40, deadline=None)
 @given(st.lists(st.tuples(st.floats(-10, 10), st.floats(-10, 10), st.floats(0.5, 2.5)),
-                min_size=2, max_size=8))
-def test_random_paths_stay_within_limits(points):
+                min_size=2, max_size=8),
+       st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1)))
+def test_random_paths_stay_within_limits(points, v0):
     path = np.array(points)
-    tr = Trajectory.along(path, 0, LIM)
+    tr = Trajectory.along(path, 0, LIM, start_velocity=np.array(v0))
     assert_within_limits(tr, dt_s=0.02)
     assert np.allclose(tr.sample(tr.end_ns).position, path[-1])
+
+
+def test_replanning_in_flight_continues_without_stopping():
+    lim = SetpointLimiter(LIM, Geofence.from_bounds(np.zeros(3), np.full(3, 20.0), 1.0))
+    first = Trajectory.along([[1, 1, 1], [15, 1, 1]], 0, LIM)
+    lim.reset([1, 1, 1], 0.0, 0)
+    t = 0
+    for t in range(50_000_000, 5_000_000_001, 50_000_000):
+        out = lim.apply(first.sample(t))
+    assert np.linalg.norm(out.velocity) == pytest.approx(1.0)
+    # a new plan from the current setpoint, same direction, then a turn
+    second = Trajectory.along([out.position, [10, 1, 1], [10, 6, 1]], t, LIM,
+                              start_velocity=out.velocity)
+    assert second.sample(t).velocity[0] == pytest.approx(1.0)
+    speeds = []
+    for t2 in range(t + 50_000_000, second.end_ns + 10**9, 50_000_000):
+        out = lim.apply(second.sample(t2))
+        assert not out.limited, out.reasons
+        speeds.append(np.linalg.norm(out.velocity))
+    assert min(speeds[:20]) > 0.9  # it did not stop and restart
+    assert np.allclose(out.position, [10, 6, 1])
+    # a start velocity against the path is not used (the limiter brakes it)
+    back = Trajectory.along([[5, 1, 1], [1, 1, 1]], 0, LIM, start_velocity=[1.0, 0, 0])
+    assert np.allclose(back.sample(0).velocity, 0)
+    assert_within_limits(back)
