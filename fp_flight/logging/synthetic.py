@@ -88,7 +88,7 @@ def write_synthetic_log(path: str | Path, cfg: SyntheticFlight = SyntheticFlight
     drift = np.cumsum(rng.normal(0, 0.002, pos.shape), axis=1)
     trees = np.column_stack([rng.uniform(0, 50, 400), rng.uniform(0, 50, 400)])
     tau = cfg.duration_s / 3.5
-    counters = np.zeros((cfg.drones, 5), dtype=np.int64)
+    counters = np.zeros((cfg.drones, cfg.drones, 5), dtype=np.int64)
     log.write(topics.MISSION, "fp_flight.Mission", mission_message(mission), 0)
     log.text(0, "info", "mission", f"synthetic flight of {cfg.drones} drones")
     for i in range(cfg.drones):
@@ -173,10 +173,10 @@ def write_synthetic_log(path: str | Path, cfg: SyntheticFlight = SyntheticFlight
                 for j in range(cfg.drones):
                     if j == i:
                         continue
-                    counters[i] += [900, 850, 10, 9, 0]
+                    counters[i, j] += [900 + 100 * j, 850 + 100 * i, 10, 9, 0]
                     if rng.random() < 0.05:
-                        counters[i, 4] += 1
-                    bt, br, pt, pr, dr = (int(c) for c in counters[i])
+                        counters[i, j, 4] += 1
+                    bt, br, pt, pr, dr = (int(c) for c in counters[i, j])
                     log.write(topics.uav(i, "comms"), "fp_flight.CommsLink", {
                         "peer": f"uav{j}", "bytes_tx": bt, "bytes_rx": br, "packets_tx": pt,
                         "packets_rx": pr, "dropped": dr, "reason": "loss" if dr else ""},
