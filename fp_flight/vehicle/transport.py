@@ -217,8 +217,11 @@ class UdpInTransport(_UdpBase):
 
     def __init__(self, url: str, host: str, port: int) -> None:
         super().__init__(url)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.sock.bind((host, port))
+        try:
+            self.sock.bind((host, port))  # no SO_REUSEADDR: a busy port is an error, not a
+        except OSError:                   # silent split of the autopilot's datagrams
+            self.sock.close()
+            raise
 
 
 class UdpOutTransport(_UdpBase):

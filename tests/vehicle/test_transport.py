@@ -55,6 +55,13 @@ def test_open_unopenable_is_bad_input(tmp_path):
         open_transport(f"serial://{regular}:57600")
 
 
+def test_busy_udp_port_is_bad_input():
+    first = open_transport("udpin://127.0.0.1:0")
+    with pytest.raises(BadInput, match="cannot open"):
+        open_transport(f"udpin://127.0.0.1:{first.local_port}")
+    first.close()
+
+
 def test_pipe_pair_carries_bytes_in_order():
     a, b = PipeTransport.pair()
     assert b.recv() == b""
