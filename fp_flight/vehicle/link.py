@@ -75,6 +75,12 @@ class LinkConfig:
     its offboard-loss failsafe hold (PX4 AUTO.LOITER), armed and airborne, take control
     back. Off by default: a pilot may have chosen that mode during the outage, and we never
     fight a pilot; with it off the link reports PILOT instead.
+    ``speed_limits``: (v_max m/s, a_max m/s^2, vz_max m/s) to write into the autopilot's
+    own controller limits before arming (PX4 MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_UP/DN,
+    MPC_ACC_HOR (its minimum is 2 m/s^2); ArduCopter WPNAV_SPEED, WPNAV_SPEED_UP/DN,
+    WPNAV_ACCEL, WPNAV_ACCEL_Z), so the vehicle itself cannot exceed them even while
+    catching up with a setpoint. None (default) leaves the parameters alone: they persist
+    on a real vehicle.
     """
 
     start_enu: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -94,6 +100,7 @@ class LinkConfig:
     takeoff_tolerance: float = 0.15
     telemetry_hz: float = 30.0
     retake_after_failsafe: bool = False
+    speed_limits: tuple[float, float, float] | None = None
 
 
 @dataclass
@@ -195,12 +202,20 @@ class VehicleLink:
         self._lost_from: Phase | None = None
         self._landed_state = mav.MAV_LANDED_STATE_UNDEFINED
         self._landed_since: int | None = None
+        self._params_wanted: dict[str, float] = {}
+        self._param_sent_ns: int | None = None
+        self._param_tries = 0
 
     # ------------------------------------------------------------ public API
     @property
     def phase(self) -> Phase:
         """The current :class:`Phase`."""
         return self.state.phase
+
+    @property
+    def pending_params(self) -> tuple[str, ...]:
+        """Autopilot parameters (``speed_limits``) written but not yet confirmed."""
+        return tuple(sorted(self._params_wanted))
 
     def start(self) -> None:
         """Begin the flight: take off and hand control to the caller (phase READY)."""
@@ -293,6 +308,8 @@ class VehicleLink:
         self.state.system_id, self._target_component = src
         if self.config.source_system is None:
             self.mav.srcSystem = src[0]
+        if self.config.speed_limits is not None:
+            self._params_wanted = autopilot_speed_params(flavor, self.config.speed_limits)
         self._event("info", f"autopilot {flavor.name} system {src[0]} component {src[1]}")
         return True
 
@@ -339,6 +356,36 @@ class VehicleLink:
             result = mav.enums["MAV_RESULT"][msg.result].name if msg.result in mav.enums[
                 "MAV_RESULT"] else str(msg.result)
             self._event("warning", f"{name} refused: {result}")
+
+    def _on_param_value(self, msg: Any, now: int) -> None:
+        name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(
+            errors="replace")
+        name = name.rstrip("\x00")
+        want = self._params_wanted.get(name)
+        if want is not None and abs(msg.param_value - want) <= 1e-3 * max(1.0, abs(want)):
+            del self._params_wanted[name]
+            self._event("info", f"autopilot {name} = {msg.param_value:g}")
+
+    def _sync_params(self, now: int) -> bool:
+        """Send PARAM_SET for the limits not yet confirmed (retrying); True when settled."""
+        if not self._params_wanted:
+            return True
+        if self._param_tries >= self.config.command_tries:
+            if self._param_tries == self.config.command_tries:
+                self._param_tries += 1
+                self._event("warning", "autopilot did not confirm "
+                            + ", ".join(sorted(self._params_wanted)) + ": flying without")
+            return True
+        retry = self.config.command_retry_s * NS_PER_S
+        if self._param_sent_ns is None or now - self._param_sent_ns >= retry:
+            assert self.state.system_id is not None
+            self._param_sent_ns = now
+            self._param_tries += 1
+            for name, value in self._params_wanted.items():
+                self._send(self.mav.param_set_encode(
+                    self.state.system_id, self._target_component, name.encode(), value,
+                    mav.MAV_PARAM_TYPE_REAL32))
+        return False
 
     def _on_statustext(self, msg: Any, now: int) -> None:
         text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
@@ -454,7 +501,8 @@ class VehicleLink:
                 self._hold_p = st.position.copy()
                 self._hold_yaw = st.yaw_deg
             self._stream_hold(now)
-            if now - self._warmup_since < self.config.offboard_warmup_s * NS_PER_S:
+            settled = self._sync_params(now)
+            if not settled or now - self._warmup_since < self.config.offboard_warmup_s * NS_PER_S:
                 return
             if st.mode != "OFFBOARD":
                 self._ensure_mode("OFFBOARD", now)
@@ -467,6 +515,8 @@ class VehicleLink:
                 else:
                     self._climb_since = now
                     self._set_phase(Phase.TAKEOFF)
+            return
+        if not self._sync_params(now):
             return
         if st.mode != "GUIDED":
             if not airborne:
@@ -609,3 +659,13 @@ class VehicleLink:
         if self.on_event is not None:
             self.on_event(ev)
 
+
+def autopilot_speed_params(flavor: Flavor, limits: tuple[float, float, float]) -> dict[str, float]:
+    """The autopilot parameters (name -> value in the autopilot's units) that cap its own
+    controller at (v_max m/s, a_max m/s^2, vz_max m/s)."""
+    v, a, vz = (float(x) for x in limits)
+    if flavor.name == "px4":
+        return {"MPC_XY_VEL_MAX": v, "MPC_Z_VEL_MAX_UP": max(vz, 0.5),
+                "MPC_Z_VEL_MAX_DN": max(vz, 0.5), "MPC_ACC_HOR": max(a, 2.0)}
+    return {"WPNAV_SPEED": 100 * v, "WPNAV_SPEED_UP": 100 * vz, "WPNAV_SPEED_DN": 100 * vz,
+            "WPNAV_ACCEL": max(100 * a, 50.0), "WPNAV_ACCEL_Z": max(100 * a, 50.0)}

@@ -160,3 +160,14 @@ def test_arming_refusal_is_reported():
     assert rig.link.phase == Phase.PREFLIGHT
     assert rig.link.state.error and "ARM" in rig.link.state.error
     assert rig.link.stats.commands_denied >= 1
+
+
+@pytest.mark.parametrize("flavor, name, value", [("px4", "MPC_XY_VEL_MAX", 1.0),
+                                                 ("ardupilot", "WPNAV_SPEED", 100.0)])
+def test_speed_limits_written_to_the_autopilot(flavor, name, value):
+    rig = Rig(flavor, speed_limits=(LIMITS.v_max, LIMITS.a_max, LIMITS.vz_max))
+    ready(rig)
+    assert rig.vehicle.params[name] == pytest.approx(value)
+    assert rig.link.pending_params == ()  # all confirmed by PARAM_VALUE
+    vmax, _ = fly(rig, np.array([[8.0, 3.0, 1.5]]))
+    assert vmax <= LIMITS.v_max + 0.02  # the autopilot itself now caps the speed
