@@ -5,8 +5,8 @@ candidates are c_f - d * h_f for the back-off distances d in ``offsets`` (tried 
 with h_f the horizontal part of u_f (normalised; zero when u_f is vertical, so the candidate
 is the frontier itself) and z clipped into the mission's altitude band. The first candidate
 that lies in the crop, in a FREE voxel, with no OCCUPIED voxel centre within ``clearance``
-(m) of it (checked conservatively: within clearance + half a voxel diagonal of its voxel's
-centre) is the viewpoint; frontiers without one get none. Yaw (rad, ENU, from +x, CCW) points
+(m) of it (a KD-tree query over the crop's occupied voxel centres) is the viewpoint;
+frontiers without one get none. Yaw (rad, ENU, from +x, CCW) points
 along h_f towards the unknown (0 when h_f is zero).
 
 Inputs are a dense crop of the map (``origin`` (3,) world min corner, ``states`` (X, Y, Z)
@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 FREE, OCCUPIED = 1, 2
 
@@ -33,14 +34,6 @@ class Viewpoints:
 
     def __len__(self) -> int:
         return len(self.positions)
-
-
-def _ball_offsets(radius_vox: float) -> np.ndarray:
-    """Integer offsets (K, 3) of voxel centres within ``radius_vox`` voxels of the origin."""
-    r = int(np.floor(radius_vox))
-    g = np.arange(-r, r + 1)
-    off = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
-    return off[np.sum(off**2, axis=1) <= radius_vox**2]
 
 
 def generate_viewpoints(
@@ -74,22 +67,24 @@ def generate_viewpoints(
     cand[..., 2] = np.clip(cand[..., 2], altitude[0], altitude[1])
 
     shape = np.array(states.shape)
-    idx = np.floor((cand - origin) / voxel).astype(np.intp)
-    inside = np.all((idx >= 0) & (idx < shape), axis=2)
-    idx_c = np.where(inside[..., None], idx, 0)
-    ok = inside & (states[idx_c[..., 0], idx_c[..., 1], idx_c[..., 2]] == FREE)
-    # a candidate is anywhere in its voxel: half a voxel diagonal more keeps the clearance
-    ball = _ball_offsets(clearance / voxel + np.sqrt(3) / 2)
-    # clearance: gather the states of every voxel in the ball around each candidate
-    near = idx_c[:, :, None, :] + ball[None, None]
-    near_in = np.all((near >= 0) & (near < shape), axis=3)
-    near = np.where(near_in[..., None], near, 0)
-    hit = (states[near[..., 0], near[..., 1], near[..., 2]] == OCCUPIED) & near_in
-    ok &= ~hit.any(axis=2)
-
-    has = ok.any(axis=1)
-    first = np.argmax(ok, axis=1)
-    rows = np.flatnonzero(has)
-    pos = cand[rows, first[rows]]
+    occupied = origin + (np.argwhere(states == OCCUPIED) + 0.5) * voxel
+    tree = cKDTree(occupied) if len(occupied) else None
+    choice = np.full(len(c), -1)
+    todo = np.arange(len(c))
+    for j in range(len(d)):  # candidates in order, only for frontiers still without one
+        if todo.size == 0:
+            break
+        p = cand[todo, j]
+        idx = np.floor((p - origin) / voxel).astype(np.intp)
+        ok = np.all((idx >= 0) & (idx < shape), axis=1)
+        idx = np.where(ok[:, None], idx, 0)
+        ok &= states[idx[:, 0], idx[:, 1], idx[:, 2]] == FREE
+        if tree is not None and ok.any():
+            near, _ = tree.query(p[ok], distance_upper_bound=clearance)
+            ok[np.flatnonzero(ok)[np.isfinite(near)]] = False  # an obstacle within clearance
+        choice[todo[ok]] = j
+        todo = todo[~ok]
+    rows = np.flatnonzero(choice >= 0)
+    pos = cand[rows, choice[rows]]
     yaw = np.arctan2(h[rows, 1], h[rows, 0])
     return Viewpoints(positions=pos, yaws=yaw, frontier_index=rows)
