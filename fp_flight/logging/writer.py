@@ -39,6 +39,7 @@ from fp_flight.logging.encode import pack_points, pose, quat, stamp, to_json, ve
 from fp_flight.logging.schemas import SCHEMAS, schema_bytes
 
 LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
+_SLICE = 256  # messages written between two looks at the flush clock
 
 
 @dataclass
@@ -278,11 +279,13 @@ class LogWriter:
                 batch, self._queue = self._queue, []
                 self._queue_bytes = 0
                 closing = self._closing
-            self._write_batch(batch)
-            if closing or time.monotonic() >= next_flush:
-                self._report_drops(batch[-1].t_ns if batch else None)
-                self._sync()
-                next_flush = time.monotonic() + self._flush_period
+            for start in range(0, max(len(batch), 1), _SLICE):
+                part = batch[start:start + _SLICE]
+                self._write_batch(part)
+                if (closing and start + _SLICE >= len(batch)) or time.monotonic() >= next_flush:
+                    self._report_drops(part[-1].t_ns if part else None)
+                    self._sync()
+                    next_flush = time.monotonic() + self._flush_period
             cpu = time.thread_time()
             with self._cond:
                 self._stats.writer_cpu_s = cpu
