@@ -8,13 +8,24 @@ import random
 import socket
 
 from emulator.autopilot import Vehicle
-from emulator.autopilot.mav import FrameSink, mavlink, new_mavlink, signing_secret
+from emulator.autopilot.mav import (
+    SIGNING_EPOCH_UNIX_S,
+    FrameSink,
+    mavlink,
+    new_mavlink,
+    signing_secret,
+)
 from emulator.clock import SimClock
 
 M = mavlink
 NAN = math.nan
 VEL_ONLY = 0b110111000111   # vx, vy, vz used; yaw and yaw rate ignored
 POS_ONLY = 0b110111111000
+
+
+def signing_timestamp(unix_s: float) -> int:
+    """MAVLink 2 signing timestamp (10 us ticks since 2015-01-01) of a Unix time."""
+    return int((unix_s - SIGNING_EPOCH_UNIX_S) * 100_000)
 
 
 class Gcs:
@@ -31,7 +42,7 @@ class Gcs:
             for m in (self.mav, self.rx):
                 m.signing.secret_key = secret
                 m.signing.sign_outgoing = m is self.mav
-                m.signing.timestamp = 1
+                m.signing.timestamp = signing_timestamp(1.8e9)
         self.msgs: list = []
 
     def flush(self) -> None:
