@@ -199,6 +199,7 @@ class VehicleLink:
         self._ground_z = float(cfg.start_enu[2])
         self._hold_p = np.array(cfg.start_enu, float)
         self._hold_yaw = float(cfg.start_yaw_deg)
+        self._last_target_p = np.array(cfg.start_enu, float)
         self._lost_from: Phase | None = None
         self._landed_state = mav.MAV_LANDED_STATE_UNDEFINED
         self._landed_since: int | None = None
@@ -446,7 +447,11 @@ class VehicleLink:
         if self.phase in (Phase.CONNECTING, Phase.DONE):
             return
         if self.phase == Phase.LINK_LOST:
-            if self._lost_from in (Phase.TAKEOFF, Phase.READY):
+            # hold where we last told it to be; an ArduCopter takeoff runs on its own
+            px4_takeoff = self._lost_from == Phase.TAKEOFF and self.flavor_control_mode == (
+                "OFFBOARD")
+            if self._lost_from == Phase.READY or px4_takeoff:
+                self._hold_p = self._last_target_p.copy()
                 self._stream_hold(now)
             return
         if not self._rates_sent:
@@ -593,6 +598,7 @@ class VehicleLink:
         p = self.frame.to_ned(p_enu)
         v = enu_to_ned_vector(v_enu)
         self._last_sp_tx = now
+        self._last_target_p = np.array(p_enu, float)
         self.stats.setpoints_sent += 1
         self._send(self.mav.set_position_target_local_ned_encode(
             (now // 1_000_000) & 0xFFFFFFFF, self.state.system_id, self._target_component,

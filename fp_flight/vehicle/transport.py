@@ -22,7 +22,7 @@ import socket
 import termios
 import tty
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal, Protocol
 
 from fp_flight.clock import NS_PER_S, Clock, MonotonicClock
@@ -241,7 +241,6 @@ class _TcpState:
     sock: socket.socket | None = None
     connected: bool = False
     next_attempt_ns: int = 0
-    pending: bytearray = field(default_factory=bytearray)
 
 
 class TcpTransport:

@@ -171,3 +171,18 @@ def test_speed_limits_written_to_the_autopilot(flavor, name, value):
     assert rig.link.pending_params == ()  # all confirmed by PARAM_VALUE
     vmax, _ = fly(rig, np.array([[8.0, 3.0, 1.5]]))
     assert vmax <= LIMITS.v_max + 0.02  # the autopilot itself now caps the speed
+
+
+@pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
+def test_heartbeat_loss_during_takeoff_keeps_climbing(flavor):
+    rig = Rig(flavor)
+    rig.link.start()
+    assert rig.run_until(lambda r: r.link.phase == Phase.TAKEOFF, 10.0)
+    real_recv = rig.link.transport.recv
+    rig.link.transport.recv = lambda: real_recv() and b""  # we hear nothing
+    assert rig.run_until(lambda r: r.link.phase == Phase.LINK_LOST, 5.0)
+    rig.run_for(2.0)
+    assert rig.vehicle.truth.position_enu[2] > 0.5  # never pulled back to the ground
+    rig.link.transport.recv = real_recv
+    assert rig.run_until(lambda r: r.link.phase == Phase.READY, 10.0), rig.link.events
+    assert rig.vehicle.truth.position_enu[2] == pytest.approx(1.5, abs=0.2)
