@@ -32,18 +32,19 @@ from skimage.graph import MCP_Geometric
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
 
 
+_RANK = np.array([1, 0, 2], dtype=np.int8)  # UNKNOWN, FREE, OCCUPIED -> pooling rank
+_UNRANK = np.array([FREE, UNKNOWN, OCCUPIED], dtype=np.int8)
+
+
 def _pool(states: np.ndarray, c: int) -> np.ndarray:
-    """Max-pool an (X, Y, Z) state crop into c-blocks; padding counts as UNKNOWN."""
-    pad = [(0, (-s) % c) for s in states.shape]
-    s = np.pad(states, pad, constant_values=UNKNOWN)
-    X, Y, Z = (n // c for n in s.shape)
-    blocks = s.reshape(X, c, Y, c, Z, c)
-    occ = (blocks == OCCUPIED).any(axis=(1, 3, 5))
-    unk = (blocks == UNKNOWN).any(axis=(1, 3, 5))
-    out = np.full((X, Y, Z), FREE, dtype=np.int8)
-    out[unk] = UNKNOWN
-    out[occ] = OCCUPIED
-    return out
+    """Max-pool an (X, Y, Z) state crop into c-blocks: OCCUPIED if any voxel is, else UNKNOWN
+    if any is, else FREE; padding counts as UNKNOWN. (Strided maxima, one axis at a time.)"""
+    pad = [(0, (-n) % c) for n in states.shape]
+    r = np.pad(_RANK[states], pad, constant_values=_RANK[UNKNOWN])
+    for axis in range(3):
+        parts = [r[(slice(None),) * axis + (slice(k, None, c),)] for k in range(c)]
+        r = np.maximum.reduce(parts)
+    return _UNRANK[r]
 
 
 def traversable_mask(
