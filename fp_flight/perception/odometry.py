@@ -30,6 +30,7 @@ import open3d as o3d
 from kiss_icp.config import KISSConfig
 from kiss_icp.kiss_icp import KissICP
 from kiss_icp.voxelization import voxel_down_sample
+from scipy.spatial import cKDTree
 
 from fp_flight.perception.filters import FilterCounts, filter_scan
 from fp_flight.perception.scan import Scan
@@ -52,6 +53,8 @@ class OdometryConfig:
     adaptive correlation threshold. KISS-ICP's defaults (2 m initial threshold, updated
     only above 0.1 m of motion per scan, which is exactly 1 m/s at 10 Hz) matched trunks
     6 m apart and drifted 3-5 % in the emulated sparse forest; these settings gave 0.5 %.
+    ``inlier_distance`` m and ``min_inlier_fraction``: an alignment with fewer source points
+    than that fraction within that distance of the local map is a failed registration.
     """
 
     max_range: float = 10.0
@@ -70,6 +73,8 @@ class OdometryConfig:
     initial_threshold: float = 0.5
     min_motion_th: float = 0.02
     fixed_threshold: float | None = None
+    inlier_distance: float = 0.5
+    min_inlier_fraction: float = 0.8
     max_threads: int = 1
 
     def __post_init__(self) -> None:
@@ -133,6 +138,7 @@ class LidarOdometry:
         self._kiss = KissICP(config.kiss_config())
         self._last_stamp_ns: int | None = None
         self.n_rejected = 0
+        self.last_inlier_fraction = 1.0
         self.n_registered = 0
 
     @property
@@ -158,7 +164,9 @@ class LidarOdometry:
         source, frame_down = kiss.voxelize(frame)
         if self.config.dense_source:
             source = frame_down
+        icp_ms = _ms(t_icp)
         source = self._thin_horizontal(source, prediction)
+        t_icp = time.perf_counter()
         sigma = kiss.adaptive_threshold.get_threshold()
         new_pose = kiss.registration.align_points_to_map(
             points=source,
@@ -168,14 +176,16 @@ class LidarOdometry:
             kernel=sigma,
         )
         new_pose = np.asarray(new_pose, np.float64)
-        reason = self._implausible(new_pose, stamp)
+        icp_ms += _ms(t_icp)
+        reason = self._implausible(new_pose, stamp) or self._poor_fit(source, new_pose)
         if reason is not None:
             return self._reject(prediction, stamp, reason, counts, t0)
+        t_icp = time.perf_counter()
         kiss.adaptive_threshold.update_model_deviation(np.linalg.inv(prediction) @ new_pose)
         kiss.local_map.update(frame_down, new_pose)
         kiss.last_delta = np.linalg.inv(kiss.last_pose) @ new_pose
         kiss.last_pose = new_pose
-        icp_ms = _ms(t_icp)
+        icp_ms += _ms(t_icp)
         self._last_stamp_ns = stamp
         self.n_registered += 1
         pose_world = self.T_world_start @ new_pose
@@ -209,6 +219,22 @@ class LidarOdometry:
             return source
         kept = voxel_down_sample(source[flat], cell)
         return np.vstack([source[~flat], kept])
+
+    def _poor_fit(self, source: np.ndarray, pose_odom: np.ndarray) -> str | None:
+        """Reject an alignment where under ``min_inlier_fraction`` of (up to 400) source
+        points lie within ``inlier_distance`` of KISS-ICP's local map."""
+        cfg = self.config
+        if cfg.min_inlier_fraction <= 0 or self._kiss.local_map.empty():
+            return None
+        sub = source[:: max(1, source.shape[0] // 400)]
+        pts = sub @ pose_odom[:3, :3].T + pose_odom[:3, 3]
+        tree = cKDTree(self._kiss.local_map.point_cloud())
+        dist, _ = tree.query(pts, distance_upper_bound=cfg.inlier_distance)
+        frac = float(np.mean(np.isfinite(dist)))
+        self.last_inlier_fraction = frac
+        if frac < cfg.min_inlier_fraction:
+            return f"poor fit: {frac:.2f} of points near the local map"
+        return None
 
     def _implausible(self, new_pose: np.ndarray, stamp: int) -> str | None:
         if not np.all(np.isfinite(new_pose)):
