@@ -27,8 +27,8 @@ def package_versions() -> dict[str, str]:
 def run_metadata(mission: Mission, mission_text: str = "", seed: int | None = None,
                  flavor: str | None = None, **extra: Any) -> dict[str, str]:
     """The ``fp-flight`` metadata record: mission name and file text, seed, autopilot
-    flavour, UTC start time (ISO 8601), package versions (``version.<name>``) and any
-    ``extra`` key/values (stringified)."""
+    flavour, UTC start time (ISO 8601) and any ``extra`` key/values (stringified).
+    ``LogWriter`` adds the package versions (``version.<name>``)."""
     meta = {
         "mission_name": mission.name,
         "mission": mission_text,
@@ -38,7 +38,6 @@ def run_metadata(mission: Mission, mission_text: str = "", seed: int | None = No
         "team_size": str(mission.team.count),
         "start_time_utc": datetime.now(UTC).isoformat(timespec="seconds"),
     }
-    meta.update({f"version.{k}": v for k, v in package_versions().items()})
     meta.update({str(k): str(v) for k, v in extra.items()})
     return meta
 

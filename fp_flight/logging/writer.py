@@ -28,6 +28,7 @@ import time
 from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +37,7 @@ from mcap.writer import CompressionType, Writer
 
 from fp_flight.logging import topics
 from fp_flight.logging.encode import pack_points, pose, quat, stamp, to_json, vec3
+from fp_flight.logging.run_info import package_versions
 from fp_flight.logging.schemas import SCHEMAS, schema_bytes
 
 LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
@@ -85,7 +87,8 @@ class LogWriter:
     """Thread-safe MCAP writer with a background encoding/writing thread.
 
     ``path``: the .mcap file (parent folders are created). ``metadata``: string key/values
-    stored as the ``fp-flight`` metadata record (see :func:`run_metadata`). ``chunk_size``:
+    stored as the ``fp-flight`` metadata record (see :func:`run_metadata`), to which the
+    writer adds ``start_time_utc`` and ``version.<package>`` unless given. ``chunk_size``:
     bytes of uncompressed messages per zstd chunk (chunks are also closed at every flush).
     ``max_queue`` messages / ``max_queue_bytes`` of point-cloud payload bound the memory
     the queue can take. ``validate``: check every message against its JSON schema
@@ -105,7 +108,9 @@ class LogWriter:
         self._mcap = Writer(self._file, chunk_size=chunk_size,
                             compression=CompressionType.ZSTD)
         self._mcap.start(profile="", library="fp-flight")
-        meta = {str(k): str(v) for k, v in (metadata or {}).items()}
+        meta = {"start_time_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+                **{f"version.{k}": v for k, v in package_versions().items()},
+                **{str(k): str(v) for k, v in (metadata or {}).items()}}
         self._mcap.add_metadata("fp-flight", meta)
         self._sync()
         self._flush_period = float(flush_period_s)
