@@ -108,12 +108,30 @@ def plan_path(source: DenseMap | DenseCrop, start: np.ndarray, goal: np.ndarray,
         return None
     cf = CostField.compute(crop.origin, crop.states, crop.voxel, start, clearance,
                            allow_unknown=allow_unknown, coarsen=coarsen)
-    raw = cf.path(goal)
+    return path_on_field(cf, crop, start, goal, clearance, allow_unknown)
+
+
+def path_on_field(field: CostField, crop: DenseCrop, start: np.ndarray, goal: np.ndarray,
+                  clearance: float, allow_unknown: bool = False) -> np.ndarray | None:
+    """The shortcut path (K,3) from ``start`` to ``goal`` read from a search already run
+    from ``start`` (e.g. the one the information gain used) over ``crop``; None when the
+    goal is unreachable. A goal in a blocked cell next to reachable ones (a viewpoint the
+    search snapped) ends at the centre of the cheapest reachable neighbour instead."""
+    start = np.asarray(start, dtype=float).reshape(3)
+    goal = np.asarray(goal, dtype=float).reshape(3)
+    raw = field.path(goal)
+    end = goal
     if raw is None:
-        return None
-    pts = np.vstack([start, raw[1:-1], goal]) if len(raw) > 1 else np.vstack([start, goal])
-    if coarsen == 1:
-        return shortcut(pts, cf.traversable, cf.origin, cf.voxel)
+        cell = int(field.goal_cells(goal[None], snap=True)[0])
+        if cell < 0:
+            return None
+        end = field.centres(np.array([cell]))[0]
+        raw = field.path(end)
+        if raw is None:
+            return None
+    pts = np.vstack([start, raw[1:-1], end]) if len(raw) > 1 else np.vstack([start, end])
+    if np.isclose(field.voxel, crop.voxel):
+        return shortcut(pts, field.traversable, field.origin, field.voxel)
     # shortcuts are checked at the map's own resolution (coarse cells are not conservative
     # for clearance between cell centres)
     fine = traversable_mask(crop.states, crop.voxel, clearance, allow_unknown)

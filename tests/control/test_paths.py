@@ -141,3 +141,21 @@ def test_coarse_search_keeps_most_of_the_clearance(coarsen):
     path = plan_path(crop, np.array([1.0, 1.0, 1.0]), np.array([8.0, 1.0, 1.0]), CLEAR,
                      coarsen=coarsen)
     assert path is not None and not path_blocked(crop, path, CLEAR - V)
+
+
+def test_path_read_from_an_existing_search():
+    from fp_flight.control.paths import path_on_field
+    from fp_flight.control.search import CostField
+
+    crop = hall()
+    start = np.array([1.0, 1.0, 1.0])
+    cf = CostField.compute(crop.origin, crop.states, V, start, CLEAR)
+    path = path_on_field(cf, crop, start, np.array([8.0, 1.0, 1.0]), CLEAR)
+    assert path is not None and not path_blocked(crop, path, CLEAR)
+    assert np.allclose(path, plan_path(crop, start, np.array([8.0, 1.0, 1.0]), CLEAR))
+    # a goal just inside the inflated wall: the path ends next to it, never inside
+    near_wall = np.array([3.85, 4.0, 1.0])  # its cell centre is 0.2 m from the wall
+    path = path_on_field(cf, crop, start, near_wall, CLEAR)
+    assert path is not None and np.linalg.norm(path[-1] - near_wall) < 2 * V
+    assert not path_blocked(crop, path, CLEAR)
+    assert path_on_field(cf, crop, start, np.array([4.2, 4.0, 1.0]), CLEAR) is None  # in the wall
