@@ -13,6 +13,7 @@ class Counters:
     rx_messages: int = 0
     tx_messages: int = 0
     tx_bytes: int = 0
+    tx_errors: int = 0
     commands: int = 0
     setpoints: int = 0
     # dropped / rejected

@@ -38,6 +38,14 @@ def _quat_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, floa
             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
+def _i16(x: float) -> int:
+    return max(-32768, min(32767, int(round(x))))
+
+
+def _u16(x: float) -> int:
+    return max(0, min(65534, int(round(x))))
+
+
 class TelemetryBuilder:
     """Makes pymavlink message objects from a vehicle's current state."""
 
@@ -87,7 +95,7 @@ class TelemetryBuilder:
         health = 0 if v.crashed else SENSORS | (
             M.MAV_SYS_STATUS_PREARM_CHECK if v.armed or v.arm_refusal() is None else 0)
         return M.MAVLink_sys_status_message(
-            present, present, health, 250, int(b.voltage * 1000), int(b.current_a * 100),
+            present, present, health, 250, _u16(b.voltage * 1000), _i16(b.current_a * 100),
             int(round(b.remaining * 100)), 0, 0, 0, 0, 0, 0)
 
     def extended_sys_state(self) -> M.MAVLink_message:
@@ -116,8 +124,8 @@ class TelemetryBuilder:
         hdg = int(round(math.degrees(v.state.yaw) * 100)) % 36000
         return M.MAVLink_global_position_int_message(
             v.boot_ms(), int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
-            int(round(-p[2] * 1000)), int(round(vel[0] * 100)), int(round(vel[1] * 100)),
-            int(round(vel[2] * 100)), hdg)
+            int(round(-p[2] * 1000)), _i16(vel[0] * 100), _i16(vel[1] * 100),
+            _i16(vel[2] * 100), hdg)
 
     def gps_raw_int(self) -> M.MAVLink_message:
         v = self.v
@@ -128,21 +136,22 @@ class TelemetryBuilder:
             else UINT16_MAX
         return M.MAVLink_gps_raw_int_message(
             v.time_usec(), M.GPS_FIX_TYPE_3D_FIX, int(round(lat * 1e7)), int(round(lon * 1e7)),
-            int(round(alt * 1000)), 80, 120, int(round(gs * 100)), cog, 14,
+            int(round(alt * 1000)), 80, 120, _u16(gs * 100), cog, 14,
             int(round(alt * 1000)), 500, 800, 200, 0, 0)
 
     def battery_status(self) -> M.MAVLink_message:
         b = self.v.battery
-        cell_mv = int(round(b.cell_voltage * 1000))
+        cell_mv = _u16(b.cell_voltage * 1000)
         cells = [cell_mv] * min(b.cells, 10) + [UINT16_MAX] * (10 - min(b.cells, 10))
         level = self.v.battery_level
         state = (M.MAV_BATTERY_CHARGE_STATE_OK, M.MAV_BATTERY_CHARGE_STATE_LOW,
                  M.MAV_BATTERY_CHARGE_STATE_CRITICAL,
                  M.MAV_BATTERY_CHARGE_STATE_EMERGENCY)[level]
-        t_rem = int(b.remaining * b.capacity_mah / 1000.0 / max(b.current_a, 0.1) * 3600.0)
+        hours = b.remaining * b.capacity_mah / 1000.0 / max(b.current_a, 0.1)
+        t_rem = min(2**31 - 1, int(hours * 3600.0))
         return M.MAVLink_battery_status_message(
             0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, INT16_MAX, cells,
-            int(round(b.current_a * 100)), int(round(b.consumed_mah)), -1,
+            _i16(b.current_a * 100), min(int(round(b.consumed_mah)), 2**31 - 1), -1,
             int(round(b.remaining * 100)), t_rem, state)
 
     def home_position(self) -> M.MAVLink_message:

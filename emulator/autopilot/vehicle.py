@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import random
+import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -212,7 +213,12 @@ class Vehicle:
     # ------------------------------------------------------------- used by handlers --
     def send(self, msg: M.MAVLink_message) -> None:
         before = len(self._sink.frames)
-        self._mav.send(msg)
+        try:
+            self._mav.send(msg)
+        except (struct.error, ValueError, TypeError) as err:  # a field out of its wire range
+            self.counters.tx_errors += 1
+            self.event("error", f"cannot pack {msg.get_type()}: {err}")
+            return
         self.counters.tx_messages += 1
         if len(self._sink.frames) > before:
             self.counters.tx_bytes += len(self._sink.frames[-1])
