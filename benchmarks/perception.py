@@ -1,0 +1,217 @@
+"""Perception benchmark: per-scan timings, map memory and accuracy in the emulated forest.
+
+Runs on one core (threads pinned to 1). Prints a table and writes JSON if ``--json`` given.
+
+1. A 60 s flight at 1 m/s (600 scans of ~20k points, Mid-360-like LiDAR in the body-aligned
+   height-observable FoV) through the sparse 50 m forest: median ray casting, KISS-ICP,
+   map update (with free-space carving) and frontier update times; translation drift as a
+   percentage of distance flown; occupied-voxel precision/recall against ground truth
+   (strict and with one voxel of tolerance); map delta sizes per second of flight.
+2. Memory of a fully explored 50 m forest map at 0.2 m: scans from a 4 m grid of poses
+   over the whole forest, integrated at true poses.
+
+Usage: ``.venv/bin/python benchmarks/perception.py [--seconds 60] [--json out.json]``
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+from scipy.spatial import cKDTree  # noqa: E402
+
+from emulator.sensors.lidar import HEIGHT_OBSERVABLE_FOV_V, Lidar, LidarConfig  # noqa: E402
+from emulator.sensors.poses import pose_matrix  # noqa: E402
+from emulator.world import make_forest  # noqa: E402
+from fp_flight.perception import (  # noqa: E402
+    OCCUPIED,
+    UNKNOWN,
+    FrontierTracker,
+    LidarOdometry,
+    OdometryConfig,
+    Scan,
+    VoxelMap,
+    body_pose_from_sensor,
+    sensor_pose_from_body,
+)
+
+V = 0.2
+PERIOD = 0.1
+ALT = 1.5
+
+
+def make_path(w, seconds: float):
+    """A 1 m/s path clear of trunks by 0.5 m: along +x with a gentle sine in y, a U-turn
+    of radius 3 m at the far end, and back along -x. Returns pose(t) -> (4, 4) body pose."""
+    lx = 44.0
+
+    def planar(t, y0):
+        t = np.asarray(t, float)
+        turn = np.pi * 3.0
+        a = np.clip(t, 0, lx)
+        x = 3.0 + a
+        y = y0 + 1.0 * np.sin(0.15 * a)
+        yaw = np.arctan2(0.15 * np.cos(0.15 * a), 1.0)
+        in_turn = (t > lx) & (t <= lx + turn)
+        th = (t - lx) / 3.0
+        yl = y0 + np.sin(0.15 * lx)
+        x = np.where(in_turn, 3.0 + lx + 3.0 * np.sin(th), x)
+        y = np.where(in_turn, yl + 3.0 - 3.0 * np.cos(th), y)
+        yaw = np.where(in_turn, th, yaw)
+        back = t > lx + turn
+        b = t - lx - turn
+        x = np.where(back, 3.0 + lx - b, x)
+        y = np.where(back, yl + 6.0, y)
+        yaw = np.where(back, np.pi, yaw)
+        return x, y, yaw
+
+    ts = np.arange(0.0, seconds + PERIOD, 0.05)
+    for y0 in np.arange(3.0, 40.0, 0.25):
+        x, y, _ = planar(ts, y0)
+        pts = np.column_stack([x, y, np.full_like(x, ALT)])
+        if not np.any(w.collides(pts, 0.5)):
+            break
+    else:
+        raise RuntimeError("no clear path found")
+
+    def pose(t):
+        x, y, yaw = planar(np.array([t]), y0)
+        return pose_matrix(float(x[0]), float(y[0]), ALT, yaw=float(yaw[0]))
+
+    return pose, float(y0)
+
+
+def scores(m, truth, lo, hi):
+    occ = m.occupied_centers(lo, hi)
+    t_occ = truth.occupied_centers()
+    strict_prec = float(np.mean(truth.state_at(occ) == 1)) if len(occ) else 0.0
+    r = np.sqrt(3) * V + 1e-6
+    tol_prec = float(np.mean(np.isfinite(cKDTree(t_occ).query(occ, distance_upper_bound=r)[0])))
+    seen = t_occ[m.query(t_occ) != UNKNOWN]
+    strict_rec = float(np.mean(m.query(seen) == OCCUPIED)) if len(seen) else 0.0
+    tol_rec = float(np.mean(np.isfinite(cKDTree(occ).query(seen, distance_upper_bound=r)[0])))
+    return dict(
+        precision_strict=strict_prec,
+        recall_strict=strict_rec,
+        precision_1voxel=tol_prec,
+        recall_1voxel=tol_rec,
+        occupied_voxels=int(len(occ)),
+        truth_occupied_seen=int(len(seen)),
+    )
+
+
+def flight(seconds: float, seed: int) -> dict:
+    w = make_forest("sparse", size=(50.0, 50.0), seed=seed)
+    truth = w.ground_truth(V)
+    lidar = Lidar(LidarConfig(points=20_000, fov_v=HEIGHT_OBSERVABLE_FOV_V, threads=1), w.scene)
+    bs = lidar.body_from_sensor
+    path, y0 = make_path(w, seconds)
+    odo = LidarOdometry(OdometryConfig(max_threads=1), sensor_pose_from_body(path(PERIOD / 2), bs))
+    m = VoxelMap(V, (w.lo, w.hi))
+    ft = FrontierTracker(m, (w.lo, w.hi))
+    t_cast, t_icp, t_odo, t_map, t_front, n_pts, delta_bytes = [], [], [], [], [], [], []
+    rejected = []
+    last_delta_version = 0
+    n = int(round(seconds / PERIOD))
+    for k in range(n):
+        t = k * PERIOD
+        c0 = time.perf_counter()
+        pts, times = lidar.scan(lidar.sensor_pose(path(t)), lidar.sensor_pose(path(t + PERIOD)))
+        t_cast.append((time.perf_counter() - c0) * 1e3)
+        n_pts.append(len(pts))
+        res = odo.register(Scan(int(t * 1e9), pts, times))
+        t_odo.append(res.ms)
+        if not res.ok:
+            rejected.append((k, res.reason))
+            continue
+        t_icp.append(res.icp_ms)
+        st = m.integrate(res.origin_world, res.points_world, 10.0)
+        t_map.append(st.ms)
+        ft.update()
+        t_front.append(ft.last_ms)
+        if k % 10 == 9:
+            d = m.delta_since(last_delta_version)
+            delta_bytes.append(len(d.to_bytes()))
+            last_delta_version = d.sender_version
+    gt = path((n - 1) * PERIOD + PERIOD / 2)
+    est = body_pose_from_sensor(res.pose_world, bs)
+    ts = np.arange(n) * PERIOD
+    positions = np.array([path(t)[:3, 3] for t in ts])
+    dist = float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum())
+    err = float(np.linalg.norm(est[:3, 3] - gt[:3, 3]))
+    out = dict(
+        seconds=seconds,
+        scans=n,
+        path_y0=y0,
+        points_per_scan_median=float(np.median(n_pts)),
+        rejected=rejected,
+        ms_ray_casting=float(np.median(t_cast)),
+        ms_kiss_icp=float(np.median(t_icp)),
+        ms_odometry_total=float(np.median(t_odo)),
+        ms_map_update=float(np.median(t_map)),
+        ms_frontier_update=float(np.median(t_front)),
+        ms_map_update_p90=float(np.percentile(t_map, 90)),
+        distance_m=dist,
+        drift_m=err,
+        drift_pct=100.0 * err / dist,
+        height_error_m=float(est[2, 3] - gt[2, 3]),
+        coverage=float(truth.coverage(m.known_centers(w.lo, w.hi))),
+        frontiers=int(len(ft.frontiers)),
+        map_mb=m.nbytes() / 1e6,
+        delta_kb_per_s_median=float(np.median(delta_bytes)) / 1e3 if delta_bytes else 0.0,
+    )
+    out.update(scores(m, truth, w.lo, w.hi))
+    return out
+
+
+def full_map_memory(seed: int, spacing: float = 4.0) -> dict:
+    w = make_forest("sparse", size=(50.0, 50.0), seed=seed)
+    lidar = Lidar(LidarConfig(points=20_000, fov_v=HEIGHT_OBSERVABLE_FOV_V, threads=1), w.scene)
+    truth = w.ground_truth(V)
+    m = VoxelMap(V, (w.lo, w.hi))
+    xs = np.arange(1.0, 50.0, spacing)
+    n = 0
+    for x in xs:
+        for y in xs:
+            p = np.array([x, y, ALT])
+            if w.collides(p, 0.4):
+                continue
+            for yaw in (0.0, np.pi / 2):
+                pose = lidar.sensor_pose(pose_matrix(x, y, ALT, yaw=yaw))
+                pts, _ = lidar.scan(pose, pose)
+                m.integrate(pose[:3, 3], pts @ pose[:3, :3].T + pose[:3, 3], 10.0)
+                n += 1
+    return dict(
+        scans=n,
+        blocks=m.n_blocks,
+        map_mb=m.nbytes() / 1e6,
+        coverage=float(truth.coverage(m.known_centers(w.lo, w.hi))),
+        delta_all_mb=len(m.delta_since(0).to_bytes()) / 1e6,
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args()
+    res = {"flight": flight(args.seconds, args.seed), "full_map": full_map_memory(args.seed)}
+    for section, values in res.items():
+        print(f"[{section}]")
+        for k, v in values.items():
+            print(f"  {k:28s} {v:.4g}" if isinstance(v, float) else f"  {k:28s} {v}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(res, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()
