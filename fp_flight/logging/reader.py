@@ -7,7 +7,8 @@
 
 The file is read record by record without seeking, so a log cut short (a SIGKILLed run,
 a copy cut mid-way) yields every message of every complete chunk and then stops; the
-footer's absence or the first damaged record marks it truncated.
+footer's absence marks it truncated. A chunk whose CRC or compression is damaged is
+skipped whole and counted (``damaged_chunks``), and reading goes on with the next one.
 """
 
 from __future__ import annotations
@@ -18,12 +19,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mcap.records import Channel, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
 
 from fp_flight.errors import BadInput
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+_UNKNOWN = ("", "")
 
 
 @dataclass(frozen=True, slots=True)
@@ -59,8 +61,8 @@ def check_mcap(path: str | Path) -> Path:
 
 class LogReader:
     """Reads one log front to back. ``metadata`` (name -> key/values), ``channels``
-    (topic -> schema name), ``truncated`` and ``problem`` fill in as messages are read;
-    they are complete once :meth:`messages` is exhausted."""
+    (topic -> schema name), ``truncated``, ``damaged_chunks`` and ``problem`` fill in as
+    messages are read; they are complete once :meth:`messages` is exhausted."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = check_mcap(path)
@@ -69,6 +71,8 @@ class LogReader:
         self.truncated = False
         self.problem = ""
         self.complete = False
+        self.damaged_chunks = 0
+        self.orphan_messages = 0
 
     def messages(self, topics: Collection[str] | Callable[[str], bool] | None = None
                  ) -> Iterator[LogMessage]:
@@ -86,33 +90,49 @@ class LogReader:
         schemas: dict[int, str] = {}
         chans: dict[int, tuple[str, str] | None] = {}
         with open(self.path, "rb") as f:
-            records = StreamReader(f, validate_crcs=True, record_size_limit=2**31).records
+            records = StreamReader(f, emit_chunks=True, record_size_limit=2**31).records
             while True:
                 try:
                     rec = next(records)
                 except StopIteration:
                     break
-                except Exception as err:  # noqa: BLE001 - any damage ends the readable part
-                    self.truncated = True
+                except Exception as err:  # noqa: BLE001 - damage in the record framing:
+                    self.truncated = True  # nothing after it can be found, stop here
                     self.problem = _describe(err)
-                    return
-                if isinstance(rec, Message):
-                    ch = chans.get(rec.channel_id)
-                    if ch is not None:
-                        yield LogMessage(ch[0], ch[1], rec.log_time, rec.data)
-                elif isinstance(rec, Channel):
-                    schema = schemas.get(rec.schema_id, "")
-                    self.channels[rec.topic] = schema
-                    chans[rec.id] = (rec.topic, schema) if want(rec.topic) else None
-                elif isinstance(rec, Schema):
-                    schemas[rec.id] = rec.name
-                elif isinstance(rec, Metadata):
-                    self.metadata[rec.name] = dict(rec.metadata)
-                elif isinstance(rec, Footer):
-                    self.complete = True
+                    break
+                if isinstance(rec, Chunk):
+                    try:
+                        inner = breakup_chunk(rec, validate_crc=True)
+                    except Exception:  # noqa: BLE001 - a damaged chunk is skipped whole
+                        self.damaged_chunks += 1
+                        continue
+                else:
+                    inner = [rec]
+                for r in inner:
+                    if isinstance(r, Message):
+                        ch = chans.get(r.channel_id, _UNKNOWN)
+                        if ch is _UNKNOWN:
+                            self.orphan_messages += 1   # its channel was in a damaged chunk
+                        elif ch is not None:
+                            yield LogMessage(ch[0], ch[1], r.log_time, r.data)
+                    elif isinstance(r, Channel):
+                        schema = schemas.get(r.schema_id, "")
+                        self.channels[r.topic] = schema
+                        chans[r.id] = (r.topic, schema) if want(r.topic) else None
+                    elif isinstance(r, Schema):
+                        schemas[r.id] = r.name
+                    elif isinstance(r, Metadata):
+                        self.metadata[r.name] = dict(r.metadata)
+                    elif isinstance(r, Footer):
+                        self.complete = True
         if not self.complete:
             self.truncated = True
             self.problem = self.problem or "file ends before the MCAP footer"
+        if self.damaged_chunks:
+            note = f"{self.damaged_chunks} damaged chunk(s) skipped"
+            if self.orphan_messages:
+                note += f", {self.orphan_messages} later messages lost their channel"
+            self.problem = f"{self.problem}; {note}" if self.problem else note
 
 
 def _describe(err: Exception) -> str:

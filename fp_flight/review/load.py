@@ -108,6 +108,7 @@ class Flight:
     log_lines: list[tuple[float, int, str, str]]
     topic_counts: Counter[str]
     bad_messages: int
+    damaged_chunks: int = 0
 
     @property
     def has_truth(self) -> bool:
@@ -267,7 +268,8 @@ def load_flight(path: str | Path) -> Flight:
     name = (meta.get("mission_name") or (mission_msg or {}).get("name")
             or (meta_mission.name if meta_mission else "") or Path(path).stem)
     return Flight(Path(path), str(name), reader.metadata, limits, reader.truncated,
-                  reader.problem, t_end * 1e-9, drones, ct, team, per, logs, counts, bad)
+                  reader.problem, t_end * 1e-9, drones, ct, team, per, logs, counts, bad,
+                  reader.damaged_chunks)
 
 
 def _coverage(rows: list[Any], n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

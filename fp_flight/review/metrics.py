@@ -229,6 +229,7 @@ def summarise(flight: Flight) -> dict[str, Any]:
         "flight": flight.name,
         "log": str(flight.path),
         "truncated": flight.truncated,
+        "damaged_chunks": flight.damaged_chunks,
         "problem": flight.problem,
         "duration_s": _f(flight.duration_s, 2),
         "drones": len(flight.drones),

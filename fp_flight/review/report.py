@@ -51,6 +51,9 @@ def flight_section(f: Flight, s: dict[str, Any]) -> str:
     if f.truncated:
         parts.append(f'<div class="warn"><b>Log truncated</b>: {_e(f.problem)}; reviewed '
                      f"up to {s['duration_s']} s (the last complete chunk).</div>")
+    elif f.damaged_chunks:
+        parts.append(f'<div class="warn"><b>Log damaged</b>: {_e(f.problem)}; the rest was '
+                     "reviewed.</div>")
     header = [
         ["flight", f.name], ["log file", f.path.name],
         ["start (UTC)", meta.get("start_time_utc")], ["duration (s)", s["duration_s"]],
@@ -120,7 +123,9 @@ def render_html(flights: list[Flight], summaries: list[dict[str, Any]]) -> str:
 def text_summary(s: dict[str, Any]) -> str:
     """A few lines for the terminal."""
     lines = [f"{s['flight']} ({s['log']}): {s['duration_s']} s, {s['drones']} drones"
-             + ("  [log truncated: " + s["problem"] + "]" if s["truncated"] else "")]
+             + ("  [log truncated: " + s["problem"] + "]" if s["truncated"] else "")
+             + ("  [log damaged: " + s["problem"] + "]" if s["damaged_chunks"]
+                and not s["truncated"] else "")]
     lines.append(f"  coverage {s['coverage_final']} ({s['coverage_source']}), "
                  f"target {s['coverage_target']} at {s['time_to_target_s']} s; "
                  f"overlaps {s['overlaps']}; path {s['path_length_total_m']} m; "

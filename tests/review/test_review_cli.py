@@ -100,14 +100,30 @@ def test_truncated_copy_is_reviewed_and_flagged(logs, tmp_path: Path, fraction: 
     assert "Log truncated" in (tmp_path / "r" / "report.html").read_text()
 
 
-def test_damaged_chunk_ends_the_readable_part(logs, tmp_path: Path) -> None:
+def _chunk_data_offsets(path: Path) -> list[tuple[int, int]]:
+    """(offset, length) of the compressed data of every chunk, from the chunk index."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    return [(c.chunk_start_offset + c.chunk_length - c.compressed_size, c.compressed_size)
+            for c in summary.chunk_indexes]
+
+
+def test_damaged_chunk_is_skipped_and_the_rest_reviewed(logs, tmp_path: Path) -> None:
     data = bytearray(logs["fp"].read_bytes())
-    mid = len(data) // 2
-    data[mid:mid + 64] = bytes(64)                   # zero a run of bytes inside a chunk
+    chunks = _chunk_data_offsets(logs["fp"])
+    off, size = chunks[len(chunks) // 2]
+    data[off + size // 2: off + size // 2 + 64] = bytes(64)   # damage one chunk's payload
     bad = tmp_path / "damaged.mcap"
     bad.write_bytes(bytes(data))
+    _, (whole,) = review_logs([logs["fp"]], str(tmp_path / "whole"))
     _, (s,) = review_logs([bad], str(tmp_path))
-    assert s["truncated"] and s["messages"] > 0
+    assert s["damaged_chunks"] == 1 and not s["truncated"] and "damaged" in s["problem"]
+    assert s["duration_s"] == whole["duration_s"]                 # read past the damage
+    assert 0.8 * whole["messages"] < s["messages"] < whole["messages"]
+    assert "Log damaged" in (tmp_path / "report.html").read_text()
 
 
 @pytest.mark.parametrize("content", [b"hello, not a log\n", b"", b"\x89MCAP"])
