@@ -3,7 +3,8 @@
 Runs on one core (threads pinned to 1). Prints a table and writes JSON if ``--json`` given.
 
 1. A 60 s flight at 1 m/s (600 scans of ~20k points, Mid-360-like LiDAR in the body-aligned
-   height-observable FoV) through the sparse 50 m forest: median ray casting, KISS-ICP,
+   height-observable FoV) through the sparse 50 m forest, along a trunk-clear route across
+   the forest, a turn and part of the way back: median ray casting, KISS-ICP,
    map update (with free-space carving) and frontier update times; translation drift as a
    percentage of distance flown; occupied-voxel precision/recall against ground truth
    (strict and with one voxel of tolerance); map delta sizes per second of flight.
@@ -48,44 +49,50 @@ ALT = 1.5
 
 
 def make_path(w, seconds: float):
-    """A 1 m/s path clear of trunks by 0.5 m: along +x with a gentle sine in y, a U-turn
-    of radius 3 m at the far end, and back along -x. Returns pose(t) -> (4, 4) body pose."""
-    lx = 44.0
+    """A 1 m/s path through the forest, clear of trunks: cheapest 8-connected route (trunk
+    clearance cost) across the forest along +x and back at another y, smoothed, with yaw
+    along the path. Returns (pose(t) -> (4, 4) body pose, path length m)."""
+    from skimage.graph import route_through_array
 
-    def planar(t, y0):
-        t = np.asarray(t, float)
-        turn = np.pi * 3.0
-        a = np.clip(t, 0, lx)
-        x = 3.0 + a
-        y = y0 + 1.0 * np.sin(0.15 * a)
-        yaw = np.arctan2(0.15 * np.cos(0.15 * a), 1.0)
-        in_turn = (t > lx) & (t <= lx + turn)
-        th = (t - lx) / 3.0
-        yl = y0 + np.sin(0.15 * lx)
-        x = np.where(in_turn, 3.0 + lx + 3.0 * np.sin(th), x)
-        y = np.where(in_turn, yl + 3.0 - 3.0 * np.cos(th), y)
-        yaw = np.where(in_turn, th, yaw)
-        back = t > lx + turn
-        b = t - lx - turn
-        x = np.where(back, 3.0 + lx - b, x)
-        y = np.where(back, yl + 6.0, y)
-        yaw = np.where(back, np.pi, yaw)
-        return x, y, yaw
-
+    res = 0.25
+    n = int(50 / res)
+    g = (np.arange(n) + 0.5) * res
+    gx, gy = np.meshgrid(g, g, indexing="ij")
+    clear = np.full(gx.shape, np.inf)
+    for x, y, r in w.trunks:
+        clear = np.minimum(clear, np.hypot(gx - x, gy - y) - r)
+    cost = 1.0 + 50.0 * np.exp(-np.clip(clear - 0.5, 0, None) / 0.3) + 1e6 * (clear < 0.6)
+    legs = [((3.0, 20.0), (47.0, 22.0)), ((47.0, 22.0), (47.0, 30.0)), ((47.0, 30.0), (3.0, 30.0))]
+    pts = []
+    for a, b in legs:
+        ia = tuple(int(v / res) for v in a)
+        ib = tuple(int(v / res) for v in b)
+        route, _ = route_through_array(cost, ia, ib, fully_connected=True, geometric=True)
+        pts.append((np.array(route) + 0.5) * res)
+    xy = np.concatenate(pts)
+    k = 9  # smooth corners (moving average), keep the ends
+    pad = np.pad(xy, ((k, k), (0, 0)), mode="edge")
+    xy = np.stack(
+        [np.convolve(pad[:, i], np.ones(2 * k + 1) / (2 * k + 1), "valid") for i in (0, 1)], 1
+    )
+    seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+    s_along = np.concatenate([[0.0], np.cumsum(seg)])
+    if s_along[-1] < seconds + 1.0:
+        raise RuntimeError(f"path of {s_along[-1]:.1f} m is shorter than {seconds} s at 1 m/s")
     ts = np.arange(0.0, seconds + PERIOD, 0.05)
-    for y0 in np.arange(3.0, 40.0, 0.25):
-        x, y, _ = planar(ts, y0)
-        pts = np.column_stack([x, y, np.full_like(x, ALT)])
-        if not np.any(w.collides(pts, 0.5)):
-            break
-    else:
-        raise RuntimeError("no clear path found")
+    x = np.interp(ts, s_along, xy[:, 0])
+    y = np.interp(ts, s_along, xy[:, 1])
+    if np.any(w.collides(np.column_stack([x, y, np.full_like(x, ALT)]), 0.4)):
+        raise RuntimeError("benchmark path collides with a trunk")
 
     def pose(t):
-        x, y, yaw = planar(np.array([t]), y0)
-        return pose_matrix(float(x[0]), float(y[0]), ALT, yaw=float(yaw[0]))
+        s0 = float(np.clip(t, 0.0, s_along[-1]))
+        px, py = np.interp(s0, s_along, xy[:, 0]), np.interp(s0, s_along, xy[:, 1])
+        qx = np.interp(s0 + 0.5, s_along, xy[:, 0])
+        qy = np.interp(s0 + 0.5, s_along, xy[:, 1])
+        return pose_matrix(float(px), float(py), ALT, yaw=float(np.arctan2(qy - py, qx - px)))
 
-    return pose, float(y0)
+    return pose, float(s_along[-1])
 
 
 def scores(m, truth, lo, hi):
@@ -112,7 +119,7 @@ def flight(seconds: float, seed: int) -> dict:
     truth = w.ground_truth(V)
     lidar = Lidar(LidarConfig(points=20_000, fov_v=HEIGHT_OBSERVABLE_FOV_V, threads=1), w.scene)
     bs = lidar.body_from_sensor
-    path, y0 = make_path(w, seconds)
+    path, path_len = make_path(w, seconds)
     odo = LidarOdometry(OdometryConfig(max_threads=1), sensor_pose_from_body(path(PERIOD / 2), bs))
     m = VoxelMap(V, (w.lo, w.hi))
     ft = FrontierTracker(m, (w.lo, w.hi))
@@ -149,7 +156,7 @@ def flight(seconds: float, seed: int) -> dict:
     out = dict(
         seconds=seconds,
         scans=n,
-        path_y0=y0,
+        planned_path_m=path_len,
         points_per_scan_median=float(np.median(n_pts)),
         rejected=rejected,
         ms_ray_casting=float(np.median(t_cast)),

@@ -51,6 +51,7 @@ _OFF = MAX_BLOCK_COORD
 _BITS = 21
 _MASK = (1 << _BITS) - 1
 
+_MAX_SCRATCH_VOXELS = 1 << 26  # 64 MB of int8 scratch per carving pass
 _MARK_TO_Q = np.zeros(3, np.int16)
 _MARK_TO_Q[MARK_FREE] = MISS_Q
 _MARK_TO_Q[MARK_HIT] = HIT_Q
@@ -152,9 +153,12 @@ class VoxelMap:
         return [self.source_id] + sorted(s for s in self._layers if s != self.source_id)
 
     def nbytes(self) -> int:
-        """Bytes of map storage in use (allocated blocks, all layers)."""
-        per_block = 2 * BLOCK_VOXELS + 3 * 8 + 16
-        return self._n * per_block + sum(la.nbytes(self._n) for la in self._layers.values())
+        """Bytes of the map's block pools as allocated (capacity grows by doubling, so up
+        to twice the blocks in use), all layers, plus the block index."""
+        cap = self._coords.shape[0]
+        per_block = 2 * BLOCK_VOXELS + 3 * 8 + 2 * 8
+        index = 100 * len(self._index)  # a dict entry with its int key and value
+        return cap * per_block + sum(la.nbytes(cap) for la in self._layers.values()) + index
 
     def _grow(self, need: int) -> None:
         cap = self._coords.shape[0]
@@ -234,7 +238,8 @@ class VoxelMap:
         ray passes before its end is a miss (a hit in the same scan wins). Rays longer than
         ``max_range`` carve free space up to ``max_range`` only (so a no-return ray can be
         passed as any point along its direction beyond max range). Non-finite points are
-        dropped and counted. Each voxel is updated at most once per call."""
+        dropped and counted. Each voxel is updated at most once per call (for max ranges up
+        to ~40 m at 0.2 m voxels; beyond that the scan is carved in parts)."""
         t0 = time.perf_counter()
         o = np.asarray(origin_world, np.float64).reshape(3)
         pts = np.asarray(points_world, np.float64).reshape(-1, 3)
@@ -251,45 +256,62 @@ class VoxelMap:
         is_hit = ~far
         if ends.shape[0] == 0:
             return IntegrateStats(n_rays, 0, 0, dropped, 0, 0, 0, _ms(t0))
-        v = self.voxel
-        lo = np.floor(np.minimum(ends.min(0), o) / v).astype(np.int64) >> 3 << 3
-        hi = (np.floor(np.maximum(ends.max(0), o) / v).astype(np.int64) >> 3 << 3) + BLOCK
-        nb = tuple(int(s) // BLOCK for s in hi - lo)
-        scratch = np.zeros(nb + (BLOCK_VOXELS,), np.int8)
-        touched = np.zeros(nb, bool)
-        visits = carve_rays(o / v - lo, ends / v - lo, is_hit, scratch, touched)
-        tb = np.argwhere(touched)
-        changed = 0
-        if tb.size:
-            marks = scratch[tb[:, 0], tb[:, 1], tb[:, 2]]
-            slots = self._slots_for(tb + (lo >> 3))
-            own = self._layers[self.source_id]
-            old = own.values[slots]
-            new = np.clip(
-                np.where(old == UNOBSERVED, 0, old).astype(np.int16) + _MARK_TO_Q[marks],
-                LOG_ODDS_MIN_Q,
-                LOG_ODDS_MAX_Q,
-            ).astype(np.int8)
-            new[(marks == 0) & (old == UNOBSERVED)] = UNOBSERVED
-            diff = (new != old).any(1)
-            slots = slots[diff]
-            changed = int(slots.size)
-            if changed:
-                self.version += 1
-                own.values[slots] = new[diff]
-                own.src_version[slots] = self.version
-                own.local_version[slots] = self.version
-                self._refuse(slots)
+        touched, changed, visits = self._carve_and_apply(o, ends, is_hit)
         return IntegrateStats(
             n_rays,
             int(is_hit.sum()),
             int(far.sum()),
             dropped,
-            int(tb.shape[0]),
+            touched,
             changed,
             int(visits),
             _ms(t0),
         )
+
+    def _carve_and_apply(
+        self, o: np.ndarray, ends: np.ndarray, is_hit: np.ndarray
+    ) -> tuple[int, int, int]:
+        """Carve rays into a block-aligned scratch grid around them and apply the marks to
+        this map's own layer. Returns (blocks touched, blocks changed, voxel visits). Ray
+        sets whose bounding box exceeds ``_MAX_SCRATCH_VOXELS`` are split in two (then a
+        voxel may be updated once per part)."""
+        v = self.voxel
+        lo = np.floor(np.minimum(ends.min(0), o) / v).astype(np.int64) >> 3 << 3
+        hi = (np.floor(np.maximum(ends.max(0), o) / v).astype(np.int64) >> 3 << 3) + BLOCK
+        nb = tuple(int(s) // BLOCK for s in hi - lo)
+        if np.prod(nb) * BLOCK_VOXELS > _MAX_SCRATCH_VOXELS and ends.shape[0] > 1:
+            axis = int(np.argmax(hi - lo))
+            left = ends[:, axis] < o[axis]
+            if left.all() or not left.any():
+                left = np.arange(ends.shape[0]) < ends.shape[0] // 2
+            a = self._carve_and_apply(o, ends[left], is_hit[left])
+            b = self._carve_and_apply(o, ends[~left], is_hit[~left])
+            return a[0] + b[0], a[1] + b[1], a[2] + b[2]
+        scratch = np.zeros(nb + (BLOCK_VOXELS,), np.int8)
+        touched = np.zeros(nb, bool)
+        visits = carve_rays(o / v - lo, ends / v - lo, is_hit, scratch, touched)
+        tb = np.argwhere(touched)
+        if not tb.size:
+            return 0, 0, visits
+        marks = scratch[tb[:, 0], tb[:, 1], tb[:, 2]]
+        slots = self._slots_for(tb + (lo >> 3))
+        own = self._layers[self.source_id]
+        old = own.values[slots]
+        new = np.clip(
+            np.where(old == UNOBSERVED, 0, old).astype(np.int16) + _MARK_TO_Q[marks],
+            LOG_ODDS_MIN_Q,
+            LOG_ODDS_MAX_Q,
+        ).astype(np.int8)
+        new[(marks == 0) & (old == UNOBSERVED)] = UNOBSERVED
+        diff = (new != old).any(1)
+        slots = slots[diff]
+        if slots.size:
+            self.version += 1
+            own.values[slots] = new[diff]
+            own.src_version[slots] = self.version
+            own.local_version[slots] = self.version
+            self._refuse(slots)
+        return int(tb.shape[0]), int(slots.size), visits
 
     # ------------------------------------------------------------------ queries
     def _voxel_index(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

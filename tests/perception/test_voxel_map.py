@@ -128,9 +128,20 @@ def test_dense_crop_matches_queries_and_centres_filter():
 
 
 def test_map_is_sparse_far_from_origin():
-    m = VoxelMap(V)
+    m = VoxelMap(V, initial_blocks=16)
     o = np.array([1000.0, -2000.0, 5.0])
     m.integrate(o, (o + [3.0, 0, 0])[None], 10.0)
     assert m.n_blocks <= 4
-    assert m.nbytes() < 20_000
+    assert m.nbytes() < 100_000
     assert m.query((o + [3.0, 0, 0])[None])[0] == OCCUPIED
+
+
+def test_long_rays_in_all_directions_are_carved_in_parts():
+    m = VoxelMap(V)
+    o = np.array([0.1, 0.1, 0.1])
+    ends = o + np.array([[60.0, 60, 60], [-60, -60, -60], [60, -60, 0], [-60, 60, 10]])
+    st = m.integrate(o, ends, max_range=150.0)
+    assert st.hits == 4 and st.dropped == 0
+    assert np.all(m.query(ends) == OCCUPIED)
+    assert np.all(m.query(o + (ends - o) * 0.5) == FREE)
+    assert m.nbytes() < 50e6
