@@ -8,6 +8,11 @@ unknown cells seen, in bits.
 One graph search for all viewpoints: the paths are read from one :class:`CostField`
 (a Dijkstra from the drone); unreachable viewpoints get I = 0 and distance inf.
 
+``information_gain`` takes the voxel map (or a dense crop), the drone position, the
+viewpoints and the sensor model; it crops the mission bounds (grown to hold the drone),
+searches 0.4 m blocks (``coarsen`` = 2 of the 0.2 m map) and counts unknown cells inside the
+bounds only. ``gain_in_crop`` is the same on a dense crop with a cost field you computed.
+
 Approximations (to run in tens of ms for N = 500 on a 50 m forest):
 
 * Coarse unknown grid: the unknown mask is block-summed into cubes of ``block`` m (2 m by
@@ -27,11 +32,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fp_flight.control.paths import DenseCrop, DenseMap, crop_of
 from fp_flight.control.search import CostField
 from fp_flight.fp.equations import binary_entropy
+from fp_flight.fp.viewpoints import Viewpoints
 from fp_flight.mission import SensorConfig
 
-UNKNOWN = 0
+UNKNOWN, FREE = 0, 1
 UNKNOWN_CELL_BITS = float(binary_entropy(0.5))  # 1 bit
 
 
@@ -45,7 +52,7 @@ class SensorModel:
     fov_v_max: float = 52.0
 
     @classmethod
-    def from_config(cls, cfg: SensorConfig) -> SensorModel:
+    def from_mission(cls, cfg: SensorConfig) -> SensorModel:
         """The sensor of a mission file (``mount_pitch`` shifts the vertical band)."""
         return cls(cfg.range, cfg.fov_h, cfg.fov_v_min + cfg.mount_pitch,
                    cfg.fov_v_max + cfg.mount_pitch)
@@ -98,6 +105,51 @@ def _visible(
 
 
 def information_gain(
+    source: DenseMap | DenseCrop,
+    position: np.ndarray,
+    viewpoints: Viewpoints,
+    sensor: SensorModel,
+    clearance: float,
+    allow_unknown: bool = False,
+    bounds: tuple[np.ndarray, np.ndarray] | None = None,
+    coarsen: int = 2,
+    block: float = 2.0,
+    spacing: float | None = None,
+) -> GainResult:
+    """Gains (bits) and routed distances (m) of ``viewpoints`` for a drone at ``position``
+    (3,) world m: one Dijkstra over the map crop of ``bounds`` (default: the map's own
+    bounds; a DenseCrop is used as it is), grown to hold the drone when it is outside them
+    (unknown counted inside the bounds only), obstacles inflated by
+    ``clearance`` m, unknown traversable only if ``allow_unknown``."""
+    position = np.asarray(position, dtype=float).reshape(3)
+    if not np.all(np.isfinite(position)):
+        raise ValueError("position contains NaN or inf")
+    if isinstance(source, DenseCrop):
+        crop, inside = source, None
+    else:
+        if bounds is None:
+            bounds = getattr(source, "bounds", None)
+            if bounds is None:
+                raise ValueError("bounds are required for a map without bounds")
+        b_lo, b_hi = lo, hi = tuple(np.asarray(b, dtype=float) for b in bounds)
+        if np.any(position < lo) or np.any(position > hi):  # e.g. on the ground: grow the crop
+            margin = clearance + 2 * coarsen * source.voxel
+            lo, hi = np.minimum(lo, position - margin), np.maximum(hi, position + margin)
+        crop = crop_of(source, lo, hi)
+        axes = [crop.origin[a] + (np.arange(n) + 0.5) * crop.voxel
+                for a, n in enumerate(crop.states.shape)]
+        ix, iy, iz = ((c >= b_lo[a] - 1e-9) & (c <= b_hi[a] + 1e-9) for a, c in enumerate(axes))
+        inside = ix[:, None, None] & iy[None, :, None] & iz[None, None, :]
+    cf = CostField.compute(crop.origin, crop.states, crop.voxel, position, clearance,
+                           allow_unknown=allow_unknown, coarsen=coarsen)
+    # unknown outside the mission bounds is no gain
+    counted = crop.states if inside is None or inside.all() else np.where(
+        inside, crop.states, FREE)
+    return gain_in_crop(cf, crop.origin, counted, crop.voxel, viewpoints.positions,
+                        viewpoints.yaws, sensor, block=block, spacing=spacing)
+
+
+def gain_in_crop(
     cost_field: CostField,
     origin: np.ndarray,
     states: np.ndarray,

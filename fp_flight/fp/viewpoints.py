@@ -9,8 +9,10 @@ that lies in the crop, in a FREE voxel, with no OCCUPIED voxel centre within ``c
 frontiers without one get none. Yaw (rad, ENU, from +x, CCW) points
 along h_f towards the unknown (0 when h_f is zero).
 
-Inputs are a dense crop of the map (``origin`` (3,) world min corner, ``states`` (X, Y, Z)
-int8 with UNKNOWN = 0, FREE = 1, OCCUPIED = 2, ``voxel`` m), as ``VoxelMap.dense`` returns.
+``generate_viewpoints`` takes the voxel map (or a :class:`~fp_flight.control.paths.DenseCrop`)
+and the mission bounds; ``viewpoints_in_crop`` takes a dense crop (``origin`` (3,) world min
+corner of voxel (0, 0, 0), ``states`` (X, Y, Z) int8 with UNKNOWN = 0, FREE = 1,
+OCCUPIED = 2, ``voxel`` m).
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
+
+from fp_flight.control.paths import DenseCrop, DenseMap, crop_of
 
 FREE, OCCUPIED = 1, 2
 
@@ -37,6 +41,22 @@ class Viewpoints:
 
 
 def generate_viewpoints(
+    source: DenseMap | DenseCrop,
+    frontiers: np.ndarray,
+    unknown_dirs: np.ndarray,
+    clearance: float,
+    bounds: tuple[np.ndarray, np.ndarray],
+    offsets: tuple[float, ...] = (1.0, 0.6, 1.5, 2.0, 0.3),
+) -> Viewpoints:
+    """Viewpoints for frontiers (F, 3) / unknown directions (F, 3) on a voxel map inside the
+    mission ``bounds`` = (lo (3,), hi (3,)) world m (z range = the altitude band)."""
+    lo, hi = (np.asarray(b, dtype=float) for b in bounds)
+    crop = crop_of(source, lo, hi)
+    return viewpoints_in_crop(crop.origin, crop.states, crop.voxel, frontiers, unknown_dirs,
+                              clearance, (float(lo[2]), float(hi[2])), offsets)
+
+
+def viewpoints_in_crop(
     origin: np.ndarray,
     states: np.ndarray,
     voxel: float,

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from fp_flight.control.search import CostField
-from fp_flight.fp.gain import SensorModel, information_gain, unknown_blocks
+from fp_flight.fp.gain import SensorModel, gain_in_crop, unknown_blocks
 from fp_flight.fp.synthetic import partial_forest, simple_frontiers
-from fp_flight.fp.viewpoints import generate_viewpoints
+from fp_flight.fp.viewpoints import viewpoints_in_crop
 from fp_flight.mission import SensorConfig
 
 FREE, OCCUPIED, UNKNOWN = 1, 2, 0
@@ -29,7 +29,7 @@ def gains_for(s, goals, yaws=None, sensor=WIDE, spacing=1.0):
     cf = CostField.compute(O, s, V, np.array([0.5, 2.5, 0.5]), clearance=0.0)
     goals = np.asarray(goals, dtype=float)
     yaws = np.zeros(len(goals)) if yaws is None else np.asarray(yaws, float)
-    return information_gain(cf, O, s, V, goals, yaws, sensor, block=V, spacing=spacing)
+    return gain_in_crop(cf, O, s, V, goals, yaws, sensor, block=V, spacing=spacing)
 
 
 def test_counts_unknown_seen_along_the_path_and_at_the_viewpoint():
@@ -61,7 +61,7 @@ def test_field_of_view_limits_what_the_viewpoint_sees():
     cam = SensorModel(range=5.0, fov_h=90.0, fov_v_min=-90.0, fov_v_max=90.0)
     cf = CostField.compute(O, s, V, np.array([7.5, 5.5, 0.5]), clearance=0.0)
     goal = np.array([[7.5, 5.5, 0.5], [7.5, 5.5, 0.5]])
-    r = information_gain(cf, O, s, V, goal, np.array([0.0, np.pi]), cam, block=V)
+    r = gain_in_crop(cf, O, s, V, goal, np.array([0.0, np.pi]), cam, block=V)
     assert r.gains.tolist() == [1.0, 0.0]  # facing +x sees the cell 3 m ahead; facing -x not
     # vertical FoV (-7..52 deg): the cell 4 m straight above is unseen, from 5 m away
     # (38.7 deg up, 6.4 m) it is seen
@@ -70,12 +70,12 @@ def test_field_of_view_limits_what_the_viewpoint_sees():
     lidar = SensorModel(range=10.0)
     cf = CostField.compute(O, s3, V, np.array([1.5, 2.5, 0.5]), clearance=0.0)
     below = np.array([[6.5, 2.5, 0.5]])
-    r = information_gain(cf, O, s3, V, below, np.zeros(1), lidar, block=V, spacing=1.0)
+    r = gain_in_crop(cf, O, s3, V, below, np.zeros(1), lidar, block=V, spacing=1.0)
     assert r.gains[0] == 1.0  # unseen from the viewpoint below it, seen on the way there
-    r = information_gain(cf, O, s3, V, below, np.zeros(1), lidar, block=V)  # 5 m samples
+    r = gain_in_crop(cf, O, s3, V, below, np.zeros(1), lidar, block=V)  # 5 m samples
     assert r.gains[0] == 0.0  # the only path sample (x = 5.5) is too close below it
     cf = CostField.compute(O, s3, V, np.array([6.5, 2.5, 0.5]), clearance=0.0)
-    r = information_gain(cf, O, s3, V, np.array([[6.5, 2.5, 1.5], [1.5, 2.5, 0.5]]),
+    r = gain_in_crop(cf, O, s3, V, np.array([[6.5, 2.5, 1.5], [1.5, 2.5, 0.5]]),
                          np.zeros(2), lidar, block=V)
     assert r.gains.tolist() == [0.0, 1.0]  # 3 m straight above: unseen; 5 m away: seen
 
@@ -98,7 +98,7 @@ def test_bad_input():
 
 
 def test_sensor_from_mission_config():
-    m = SensorModel.from_config(SensorConfig(range=12.0, fov_h=80.0, fov_v_min=-30,
+    m = SensorModel.from_mission(SensorConfig(range=12.0, fov_h=80.0, fov_v_min=-30,
                                              fov_v_max=30, mount_pitch=5.0, model="depth"))
     assert (m.range, m.fov_h, m.fov_v_min, m.fov_v_max) == (12.0, 80.0, -25.0, 35.0)
 
@@ -106,10 +106,10 @@ def test_sensor_from_mission_config():
 def test_forest_gains_are_sane():
     f = partial_forest(size=30.0, seen_radius=6.0, seed=1)
     c, d = simple_frontiers(f.origin, f.states, f.voxel)
-    vp = generate_viewpoints(f.origin, f.states, f.voxel, c[::5], d[::5], 0.5, (0.6, 2.4))
+    vp = viewpoints_in_crop(f.origin, f.states, f.voxel, c[::5], d[::5], 0.5, (0.6, 2.4))
     start = f.flown[-1]
     cf = CostField.compute(f.origin, f.states, f.voxel, start, 0.5, coarsen=2)
-    r = information_gain(cf, f.origin, f.states, f.voxel, vp.positions, vp.yaws, SensorModel())
+    r = gain_in_crop(cf, f.origin, f.states, f.voxel, vp.positions, vp.yaws, SensorModel())
     reach = np.isfinite(r.distances)
     assert reach.mean() > 0.8
     total_unknown = np.count_nonzero(f.states == UNKNOWN)

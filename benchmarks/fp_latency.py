@@ -1,0 +1,141 @@
+"""Latency of Frontier Prioritization: one ``prioritize`` call and the information gain.
+
+    .venv/bin/python benchmarks/fp_latency.py [--reps 30] [--paper-budget 20] [--quick]
+
+Part 1, one table: median / p95 / first (cold) call of ``FrontierPrioritizer.prioritize`` for
+N = 50 ... 5000 viewpoints in a few blobs, for the DP-GMM paper setting (N // 2 bound, cold
+every call), the DP-GMM fast setting (adaptive bound, warm starts) and the K-means ablation
+(K = the largest DP-GMM count seen by the fast setting at that N). Every setting sees the
+same sequence of viewpoint sets, which evolves like a growing map: per call 5 % of the
+viewpoints go, 5 % new ones appear near the blobs, all move by 5 cm, and half-way a new blob
+appears. The paper setting runs until ``--paper-budget`` seconds per N are spent (at least
+one call): at N = 5000 that is one cold fit. All fits run on one thread (threadpoolctl).
+
+Part 2: routed information gain for N = 500 viewpoints on a synthetic, partially explored
+50 m x 50 m x 2 m forest (0.2 m voxels): the one Dijkstra (0.4 m blocks) plus the gains.
+
+Targets (fast setting, one core): <= 25 ms at N = 500, <= 150 ms at N = 5000, <= 2x K-means;
+gain at N = 500 <= 50 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from fp_flight.control.search import CostField
+from fp_flight.fp import FrontierPrioritizer
+from fp_flight.fp.gain import SensorModel, gain_in_crop
+from fp_flight.fp.synthetic import partial_forest, simple_frontiers
+from fp_flight.fp.viewpoints import viewpoints_in_crop
+
+SIGMA = np.array([1.5, 1.5, 0.3])
+
+
+def sequence(n: int, reps: int, seed: int = 0) -> tuple[np.ndarray, list]:
+    """A robot position and ``reps`` (positions, gains) sets of about n viewpoints."""
+    rng = np.random.default_rng(seed)
+    centres = np.column_stack([rng.uniform(0, 50, (6, 2)), rng.uniform(0.5, 2.5, 6)])
+    active = 5
+    x = centres[rng.integers(0, active, n)] + rng.normal(0, SIGMA, (n, 3))
+    g = rng.gamma(2.0, 50.0, n)
+    out = []
+    for i in range(reps):
+        if i == reps // 2:
+            active = 6
+        keep = rng.random(len(x)) > 0.05
+        m = n - int(keep.sum())
+        new = centres[rng.integers(0, active, m)] + rng.normal(0, SIGMA, (m, 3))
+        x = np.vstack([x[keep] + rng.normal(0, 0.05, (int(keep.sum()), 3)), new])
+        g = np.concatenate([g[keep], rng.gamma(2.0, 50.0, m)])
+        out.append((x.copy(), g.copy()))
+    return centres[0], out
+
+
+def run(fp: FrontierPrioritizer, robot: np.ndarray, seq: list, budget: float | None = None):
+    """Latencies (ms) of successive calls; stops after ``budget`` s (at least one call)."""
+    lat = []
+    t0 = time.perf_counter()
+    for x, g in seq:
+        lat.append(fp.prioritize(x, g, robot).latency_ms)
+        if budget is not None and time.perf_counter() - t0 > budget:
+            break
+    return np.array(lat)
+
+
+def fmt(lat: np.ndarray) -> str:
+    if lat.size == 0:
+        return f"{'-':>28}"
+    return f"{np.median(lat):8.1f} {np.percentile(lat, 95):8.1f} {lat[0]:8.1f}  ({lat.size:2d})"
+
+
+def prioritize_table(sizes: list[int], reps: int, paper_budget: float) -> None:
+    print("prioritize latency, ms: median / p95 / first call (calls); one thread")
+    head = f"{'N':>5} | {'K':>3} | " + " | ".join(
+        f"{s:^34}" for s in ("DP-GMM paper (N/2, cold)", "DP-GMM fast", "K-means (K fixed)"))
+    print(head)
+    print("-" * len(head))
+    for n in sizes:
+        robot, seq = sequence(n, reps)
+        fast = FrontierPrioritizer(seed=0)
+        lat_fast = run(fast, robot, seq)
+        k = fast.max_components_seen
+        lat_km = run(FrontierPrioritizer("kmeans", n_clusters=k, seed=0), robot, seq)
+        lat_paper = run(FrontierPrioritizer.paper(seed=0), robot, seq, budget=paper_budget)
+        ratio = np.median(lat_fast) / np.median(lat_km)
+        print(f"{n:5d} | {k:3d} | {fmt(lat_paper)} | {fmt(lat_fast)} | {fmt(lat_km)}"
+              f"   fast/kmeans {ratio:.2f}x", flush=True)
+
+
+def gain_benchmark(n: int = 500, reps: int = 7) -> None:
+    forest = partial_forest(size=50.0, voxel=0.2, seed=0)
+    o, s, v = forest.origin, forest.states, forest.voxel
+    centres, dirs = simple_frontiers(o, s, v)
+    t = time.perf_counter()
+    vp = viewpoints_in_crop(o, s, v, centres, dirs, clearance=0.55, altitude=(0.6, 2.4))
+    t_vp = (time.perf_counter() - t) * 1e3
+    pick = np.random.default_rng(0).choice(len(vp), n, replace=False)
+    pos, yaw = vp.positions[pick], vp.yaws[pick]
+    start = forest.flown[-1]
+    sensor = SensorModel()
+    rows = []
+    for coarsen, r in ((2, reps), (1, 2)):
+        ts = []
+        for _ in range(r):
+            t0 = time.perf_counter()
+            cf = CostField.compute(o, s, v, start, clearance=0.55, coarsen=coarsen)
+            t1 = time.perf_counter()
+            res = gain_in_crop(cf, o, s, v, pos, yaw, sensor)
+            ts.append(((t1 - t0) * 1e3, (time.perf_counter() - t1) * 1e3))
+        ts = np.array(ts)
+        rows.append((coarsen * v, np.median(ts[:, 0]), np.median(ts[:, 1]),
+                     np.median(ts.sum(axis=1)), np.isfinite(res.distances).mean()))
+    print(f"\ninformation gain, N = {n} viewpoints, 50 m forest {s.shape} voxels of {v} m, "
+          f"{np.mean(s == 0):.0%} unknown; {len(vp)} viewpoints generated from {len(centres)} "
+          f"frontiers in {t_vp:.1f} ms")
+    print(f"{'search grid':>12} | {'Dijkstra ms':>11} | {'gains ms':>8} | {'total ms':>8} | "
+          "reachable")
+    for cell, t_s, t_g, tot, reach in rows:
+        print(f"{cell:10.1f} m | {t_s:11.1f} | {t_g:8.1f} | {tot:8.1f} | {reach:.0%}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--reps", type=int, default=30, help="calls per N and setting")
+    ap.add_argument("--paper-budget", type=float, default=20.0,
+                    help="seconds of paper-setting calls per N (at least one call)")
+    ap.add_argument("--quick", action="store_true", help="N <= 1000 only, 10 calls")
+    args = ap.parse_args()
+    sizes = [50, 200, 500, 1000, 2000, 5000]
+    if args.quick:
+        sizes, args.reps = [50, 200, 500, 1000], 10
+    with threadpool_limits(1):
+        prioritize_table(sizes, args.reps, args.paper_budget)
+        gain_benchmark()
+
+
+if __name__ == "__main__":
+    main()
