@@ -5,7 +5,7 @@ are sensor frame. See the module docstrings for units and semantics.
 """
 
 from fp_flight.perception.filters import FilterCounts, FilteredScan, filter_scan
-from fp_flight.perception.frontiers import FrontierTracker
+from fp_flight.perception.frontiers import Frontiers, FrontierTracker
 from fp_flight.perception.map_delta import DeltaLayer, MapDelta
 from fp_flight.perception.odometry import (
     LidarOdometry,
@@ -31,6 +31,7 @@ __all__ = [
     "FilterCounts",
     "FilteredScan",
     "FrontierTracker",
+    "Frontiers",
     "IntegrateStats",
     "LidarOdometry",
     "MapDelta",

@@ -12,12 +12,21 @@ neighbours, are recomputed.
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import numpy as np
 
 from fp_flight.perception.voxel_map import BLOCK, FREE, UNKNOWN, VoxelMap, pack_blocks
 
 _DIRS = np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1]], np.int64)
+
+
+class Frontiers(NamedTuple):
+    """``positions`` (F, 3) world centres of frontier voxels, metres; ``directions`` (F, 3)
+    unit vectors towards their unknown neighbours. Unpacks as ``pts, dirs = ft.update()``."""
+
+    positions: np.ndarray
+    directions: np.ndarray
 
 
 class FrontierTracker:
@@ -51,8 +60,9 @@ class FrontierTracker:
         """Alias of :attr:`unknown_directions` (F, 3) unit vectors."""
         return self.unknown_directions
 
-    def update(self) -> np.ndarray:
-        """Refresh around what changed since the last call; returns frontiers (F, 3)."""
+    def update(self) -> Frontiers:
+        """Refresh around what changed since the last call; returns the whole current set
+        (also kept in :attr:`frontiers` and :attr:`unknown_directions`)."""
         t0 = time.perf_counter()
         m = self.map
         version = m.version
@@ -73,7 +83,7 @@ class FrontierTracker:
         else:
             self.last_blocks = 0
         self.last_ms = (time.perf_counter() - t0) * 1e3
-        return self.frontiers
+        return Frontiers(self.frontiers, self.unknown_directions)
 
     def _recompute(self, coords: np.ndarray) -> None:
         m = self.map

@@ -68,7 +68,7 @@ def flight():
         results.append(res)
         if res.ok:
             m.integrate(res.origin_world, res.points_world, 10.0)
-            frontier_counts.append(len(ft.update()))
+            frontier_counts.append(len(ft.update().positions))
         if k % 20 == 19:
             coverage.append(truth.coverage(m.known_centers(lo, hi)))
     truth_end = body_path(start, 99 * PERIOD + PERIOD / 2)

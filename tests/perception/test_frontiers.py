@@ -43,13 +43,13 @@ def test_incremental_frontiers_equal_brute_force_each_step():
     for step in range(6):
         o = np.array([-2.0 + 0.8 * step, 0.3 * step - 1.0, 1.5])
         m.integrate(o, random_scan(rng, o), max_range=3.0)
-        f = ft.update()
+        f, _ = ft.update()
         expect = brute_force(m, LO, HI)
         assert len(f) > 0
         assert as_set(f) == as_set(expect)
         assert len(f) == len(expect)  # no duplicates
     # a fresh tracker on the final map agrees with the incremental one
-    fresh = FrontierTracker(m, (LO, HI)).update()
+    fresh = FrontierTracker(m, (LO, HI)).update().positions
     assert as_set(fresh) == as_set(ft.frontiers)
 
 
@@ -59,7 +59,8 @@ def test_frontiers_stay_inside_region_and_directions_point_at_unknown():
     o = np.array([0.1, 0.2, 1.5])
     m.integrate(o, random_scan(rng, o, 2000, (0.5, 6.0)), max_range=6.0)
     ft = FrontierTracker(m, (LO, HI))
-    f = ft.update()
+    f, dirs = ft.update()
+    assert np.array_equal(dirs, ft.unknown_directions)
     assert np.all(f >= LO) and np.all(f <= HI)
     dirs = ft.unknown_directions
     assert dirs.shape == f.shape
@@ -78,8 +79,8 @@ def test_no_change_means_no_work_and_same_result():
     o = np.array([0.0, 0.0, 1.5])
     m.integrate(o, random_scan(rng, o), 3.0)
     ft = FrontierTracker(m, (LO, HI))
-    first = ft.update().copy()
-    again = ft.update()
+    first = ft.update().positions.copy()
+    again = ft.update().positions
     assert ft.last_blocks == 0
     assert np.array_equal(first, again)
 
@@ -92,8 +93,8 @@ def test_fully_known_region_has_no_frontiers():
     g = np.stack(np.meshgrid(*[np.linspace(-3, 3, 61)] * 3, indexing="ij"), -1).reshape(-1, 3)
     m.integrate(o, o + g[np.abs(g).max(1) > 2.9], max_range=5.0)
     ft = FrontierTracker(m, (lo, hi))
-    assert len(ft.update()) == 0
-    assert len(FrontierTracker(m, (lo - 3.5, hi + 3.5)).update()) > 0
+    assert len(ft.update().positions) == 0
+    assert len(FrontierTracker(m, (lo - 3.5, hi + 3.5)).update().positions) > 0
 
 
 def test_bad_region_rejected():
