@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 GRAVITY = 9.80665
 VEL_TAU_S = 0.25
 """Time constant of the velocity loop (s)."""
-MAX_SUBSTEP_S = 0.02
+MAX_SUBSTEP_S = 0.05
 """Longest integration step (s); ``step`` sub-divides longer ones."""
 GUST_TAU_S = 2.0
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import struct
 
 os.environ["MAVLINK20"] = "1"
 
@@ -17,6 +18,8 @@ from pymavlink import mavutil  # noqa: E402
 mavutil.set_dialect("ardupilotmega")
 mavlink = mavutil.mavlink
 """The pymavlink dialect module (``MAVLink``, message classes, enums)."""
+mcrf4xx = getattr(mavlink, "mcrf4xx", None)
+"""fastcrc's CRC-16/MCRF4XX when pymavlink found it (it is a pymavlink dependency)."""
 
 SIGNING_EPOCH_UNIX_S = 1420070400
 """MAVLink 2 signing timestamps count 10 us ticks since 2015-01-01 00:00 UTC."""
@@ -50,3 +53,30 @@ def new_mavlink(sink: FrameSink | None, system_id: int, component_id: int) -> ma
     m = mavlink.MAVLink(sink, srcSystem=system_id, srcComponent=component_id)
     m.robust_parsing = True
     return m
+
+
+_V2_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+
+
+def _crc16(data: bytes) -> int:
+    if mcrf4xx is not None:
+        return mcrf4xx(data, 0xFFFF)
+    return mavlink.x25crc(data).crc
+
+
+def pack_unsigned(msg: mavlink.MAVLink_message, seq: int, system_id: int,
+                  component_id: int) -> bytes:
+    """An unsigned MAVLink 2 frame for ``msg``, byte-identical to pymavlink's, without its
+    per-frame bookkeeping (the emulator's hot path; signed links use pymavlink itself)."""
+
+    def frame(_mav, crc_extra: int, payload: bytes, force_mavlink1: bool = False) -> bytes:
+        body = payload.rstrip(b"\x00") or b"\x00"
+        mid = msg.get_msgId()
+        head = _V2_HEADER.pack(0xFD, len(body), 0, 0, seq, system_id, component_id,
+                               mid & 0xFFFF, mid >> 16)
+        data = head + body
+        return data + _CRC.pack(_crc16(data[1:] + bytes((crc_extra,))))
+
+    msg._pack = frame
+    return msg.pack(None)

@@ -121,6 +121,8 @@ class ParamStore:
         self.names = [s.name for s in specs]
         self.values: dict[str, float] = {s.name: float(s.default) for s in specs}
         self.bytewise = bytewise
+        self.version = 0
+        """Incremented on every change (lets users cache derived values)."""
 
     def __getitem__(self, name: str) -> float:
         return self.values[name]
@@ -144,6 +146,7 @@ class ParamStore:
             if value != int(value) or not lo <= value <= hi:
                 return False
         self.values[name] = float(value)
+        self.version += 1
         return True
 
     def wire_value(self, name: str) -> float:

@@ -207,9 +207,12 @@ class StreamScheduler:
         self.defaults = {mid: int(NS / hz) for mid, hz in default_rates_hz.items() if hz > 0}
         self.period: dict[int, int] = dict(self.defaults)
         self.next_due: dict[int, int] = {}
+        self._earliest = 0
 
     def set_interval_us(self, msg_id: int, interval_us: float) -> None:
         """MAV_CMD_SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, >0 interval in us."""
+        self._earliest = 0
+        self.next_due.pop(msg_id, None)
         if interval_us < 0:
             self.period.pop(msg_id, None)
             self.next_due.pop(msg_id, None)
@@ -227,11 +230,15 @@ class StreamScheduler:
 
     def due(self, now_ns: int) -> list[int]:
         """Message ids due at ``now_ns``; each at most once per call (no burst catch-up)."""
+        if now_ns < self._earliest:
+            return []
         out = []
+        nd_map = self.next_due
         for mid, period in self.period.items():
-            nd = self.next_due.get(mid)
+            nd = nd_map.get(mid)
             if nd is None or now_ns >= nd:
                 out.append(mid)
                 nxt = (nd if nd is not None else now_ns) + period
-                self.next_due[mid] = nxt if nxt > now_ns else now_ns + period
+                nd_map[mid] = nxt if nxt > now_ns else now_ns + period
+        self._earliest = min(nd_map[m] for m in self.period) if self.period else 2**62
         return out

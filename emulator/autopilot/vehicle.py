@@ -32,6 +32,7 @@ from emulator.autopilot.mav import (
     FrameSink,
     mavlink,
     new_mavlink,
+    pack_unsigned,
     signing_secret,
 )
 from emulator.autopilot.params import ParamStore
@@ -130,6 +131,8 @@ class Vehicle:
         self.reported_pos = list(self.state.pos)
         self.reported_vel = [0.0, 0.0, 0.0]
         self.telemetry = TelemetryBuilder(self)
+        self._limits_key: tuple | None = None
+        self._limits: Limits | None = None
         rates = {getattr(M, f"MAVLINK_MSG_ID_{name}"): hz
                  for name, hz in self.rules.default_rates_hz.items()}
         rates[M.MAVLINK_MSG_ID_HEARTBEAT] = 1.0
@@ -212,16 +215,22 @@ class Vehicle:
 
     # ------------------------------------------------------------- used by handlers --
     def send(self, msg: M.MAVLink_message) -> None:
-        before = len(self._sink.frames)
+        """Queue one message (signed when a key is set)."""
+        mav = self._mav
         try:
-            self._mav.send(msg)
+            if self._secret:
+                mav.send(msg)
+                frame = self._sink.frames[-1]
+            else:
+                frame = pack_unsigned(msg, mav.seq, mav.srcSystem, mav.srcComponent)
+                mav.seq = (mav.seq + 1) & 0xFF
+                self._sink.frames.append(frame)
         except (struct.error, ValueError, TypeError) as err:  # a field out of its wire range
             self.counters.tx_errors += 1
             self.event("error", f"cannot pack {msg.get_type()}: {err}")
             return
         self.counters.tx_messages += 1
-        if len(self._sink.frames) > before:
-            self.counters.tx_bytes += len(self._sink.frames[-1])
+        self.counters.tx_bytes += len(frame)
 
     def statustext(self, severity: int, text: str) -> None:
         self.send(M.MAVLink_statustext_message(severity, text[:50].encode()))
@@ -345,11 +354,16 @@ class Vehicle:
         return b == "takeoff" or (b == "guided" and self.takeoff_alt > 0.0)
 
     def limits(self) -> Limits:
+        """Motion limits of the current mode from the current parameters (cached)."""
+        key = (self.params.version, self.mode.behaviour, self.taking_off, self.cruise_override)
+        if self._limits_key == key:
+            return self._limits
         lim = self.rules.limits(self.params, self.mode.behaviour)
         if self.taking_off:
             lim.vz_up = min(lim.vz_up, self.rules.takeoff_speed(self.params))
         if self.cruise_override and self.mode.behaviour in ("hold", "rtl"):
             lim.vxy = min(lim.vxy, self.cruise_override)
+        self._limits_key, self._limits = key, lim
         return lim
 
     # ---------------------------------------------------------------------- inside --

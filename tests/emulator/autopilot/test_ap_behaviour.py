@@ -166,8 +166,9 @@ def test_collision_is_a_crash(lockstep):
 
 
 def test_low_battery_failsafe(lockstep):
-    v, gcs = lockstep("px4", battery_initial=0.09, hover_current_a=80.0)
+    v, gcs = lockstep("px4", battery_initial=0.095, hover_current_a=60.0)
     _fly_px4(v, gcs, alt=3.0)
+    assert v.battery_level == 1  # low: a warning only
     assert gcs.run(30, each=lambda: gcs.setpoint(VEL_ONLY), until=lambda: v.battery_level >= 2)
     assert v.mode.name == "AUTO.RTL"  # COM_LOW_BAT_ACT = 3: RTL at critical ...
     assert gcs.run(20, until=lambda: v.battery_level >= 3)
