@@ -6,9 +6,12 @@ truth pose at 10 Hz, MAVLink rx 30 Hz, one 20k-point scan (x, y, z, t; the defau
 stats, FP step, comms, and frontier (300 cubes) / viewpoint (2 x 100 spheres) / target /
 path scene updates at 1 Hz. Scans and maps are fresh random points each time (no
 repeats for zstd to exploit), so sizes are an upper bound for real data. The stream is
-produced as fast as possible (not paced), so the numbers are CPU per simulated second;
-overhead = (caller time in log calls, incl. building scene entities, + writer thread
-CPU) / simulated duration.
+produced as fast as possible (not paced), so the numbers are CPU per simulated second.
+Overhead is given two ways, as % of the simulated (= mission wall) time: caller-thread
+CPU in log calls (incl. building scene entities) + writer-thread CPU; and the process
+CPU of the run minus that of a baseline run that builds the same payloads but does not
+log. Latencies (wall time of a call on the caller thread, incl. GIL waits) are medians
+per kind and the p99 over all calls.
 
     .venv/bin/python benchmarks/logging_overhead.py [--drones 1] [--seconds 60] [--repeat 3]
 """
@@ -16,6 +19,7 @@ CPU) / simulated duration.
 from __future__ import annotations
 
 import argparse
+import resource
 import statistics
 import tempfile
 import time
@@ -27,7 +31,19 @@ import numpy as np
 from fp_flight.logging import LogWriter, scene, topics, yaw_quat
 
 
-def run(drones: int, seconds: int, out: Path) -> dict[str, float]:
+class NullLog:
+    """Stands in for LogWriter in the baseline run: same payloads, no logging."""
+
+    def __getattr__(self, name: str):  # noqa: ANN204
+        return lambda *a, **kw: None
+
+
+def process_cpu_s() -> float:
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_utime + ru.ru_stime
+
+
+def run(drones: int, seconds: int, out: Path, null: bool = False) -> dict[str, float]:
     rng = np.random.default_rng(0)
     scan_t = np.linspace(0, 0.1, 20_000, dtype=np.float32)
     frontier = rng.uniform(0, 50, (300, 3))
@@ -35,14 +51,17 @@ def run(drones: int, seconds: int, out: Path) -> dict[str, float]:
     prio = rng.random(100)
     lab = rng.integers(0, 6, 100)
     calls: dict[str, list[int]] = defaultdict(list)
-    pc = time.perf_counter_ns
+    cpu: list[int] = []
+    pc, tt = time.perf_counter_ns, time.thread_time_ns
 
     def timed(kind: str, fn, *a, **kw) -> None:  # noqa: ANN001
-        t0 = pc()
+        c0, t0 = tt(), pc()
         fn(*a, **kw)
         calls[kind].append(pc() - t0)
+        cpu.append(tt() - c0)
 
-    log = LogWriter(out, metadata={"benchmark": "logging_overhead"})
+    cpu0 = process_cpu_s()
+    log = NullLog() if null else LogWriter(out, metadata={"benchmark": "logging_overhead"})
     for k in range(seconds * 20):
         t = k * 50_000_000
         for i in range(drones):
@@ -83,7 +102,9 @@ def run(drones: int, seconds: int, out: Path) -> dict[str, float]:
                 timed("small_json", log.write, topics.uav(i, "comms"), "fp_flight.CommsLink",
                       {"peer": "uav1", "bytes_tx": k, "bytes_rx": k, "packets_tx": k,
                        "packets_rx": k, "dropped": 0, "reason": ""}, t)
-                t0 = pc()
+                if null:
+                    continue
+                c0, t0 = tt(), pc()
                 log.scene(topics.uav(i, "frontiers"), t, [scene.cubes("frontiers", t, frontier,
                                                                       0.2)])
                 log.scene(topics.uav(i, "viewpoints"), t, [
@@ -92,20 +113,27 @@ def run(drones: int, seconds: int, out: Path) -> dict[str, float]:
                 log.scene(topics.uav(i, "target"), t, [scene.spheres("target", t, vps[0], 0.5)])
                 log.scene(topics.uav(i, "path"), t, [scene.line_strip("path", t, vps[:20])])
                 calls["scene (4 topics, incl. building)"].append(pc() - t0)
+                cpu.append(tt() - c0)
             if k % 40 == 0:
                 occupied = rng.uniform(0, 50, (30_000, 3)).astype(np.float32)
                 timed("map", log.point_cloud, topics.uav(i, "map"), t, "world", occupied)
+    if null:
+        return {"process_cpu_s": process_cpu_s() - cpu0}
     t_close = time.perf_counter()
     stats = log.close()
     close_s = time.perf_counter() - t_close
-    caller_s = sum(sum(v) for v in calls.values()) * 1e-9
+    caller_cpu_s = sum(cpu) * 1e-9
     size = out.stat().st_size
-    res = {"caller_s": caller_s, "writer_cpu_s": stats.writer_cpu_s, "close_s": close_s,
-           "overhead_pct": 100 * (caller_s + stats.writer_cpu_s) / seconds,
+    res = {"process_cpu_s": process_cpu_s() - cpu0, "caller_cpu_s": caller_cpu_s,
+           "writer_cpu_s": stats.writer_cpu_s, "close_s": close_s,
+           "overhead_pct (caller+writer CPU)":
+               100 * (caller_cpu_s + stats.writer_cpu_s) / seconds,
            "written": stats.written, "dropped": stats.dropped_full + stats.dropped_bad,
            "mb_per_drone_min": size / 1e6 / drones / (seconds / 60)}
     for kind, v in calls.items():
-        res[f"us/{kind}"] = statistics.median(v) / 1e3
+        res[f"latency us/{kind} median"] = statistics.median(v) / 1e3
+    every = [x for v in calls.values() for x in v]
+    res["latency us/any call p99"] = float(np.percentile(every, 99)) / 1e3
     return res
 
 
@@ -117,11 +145,16 @@ def main() -> None:
     args = ap.parse_args()
     runs = []
     with tempfile.TemporaryDirectory() as d:
-        for r in range(args.repeat):
-            runs.append(run(args.drones, args.seconds, Path(d) / f"bench{r}.mcap"))
+        for r in range(args.repeat):   # logged and baseline runs side by side
+            res = run(args.drones, args.seconds, Path(d) / f"bench{r}.mcap")
+            base = run(args.drones, args.seconds, Path(d) / "none.mcap", null=True)
+            res["baseline_process_cpu_s"] = base["process_cpu_s"]
+            res["overhead_pct (process CPU vs baseline)"] = \
+                100 * (res["process_cpu_s"] - base["process_cpu_s"]) / args.seconds
+            runs.append(res)
     print(f"{args.drones} drone(s), {args.seconds} s simulated, {args.repeat} runs (medians):")
     for key in runs[0]:
-        print(f"  {key:40s} {statistics.median(r[key] for r in runs):10.2f}")
+        print(f"  {key:42s} {statistics.median(r[key] for r in runs):10.2f}")
 
 
 if __name__ == "__main__":

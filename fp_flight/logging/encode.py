@@ -60,7 +60,12 @@ def to_json(message: Any) -> tuple[bytes, int]:
     """UTF-8 JSON of ``message`` and the number of non-finite floats replaced by null.
 
     Raises ``TypeError`` for objects JSON cannot carry (the writer drops and counts them).
+    A top-level ``data`` bytes field (point clouds) is base64-encoded straight into the
+    output, skipping a JSON pass over a large string.
     """
+    if isinstance(message, dict) and isinstance(message.get("data"), bytes) and len(message) > 1:
+        head, n = to_json({k: v for k, v in message.items() if k != "data"})
+        return b"".join((head[:-1], b',"data":"', base64.b64encode(message["data"]), b'"}')), n
     try:
         return _ENCODER.encode(message).encode(), 0
     except ValueError:

@@ -56,3 +56,11 @@ def test_stamp_and_rgba_point_packing() -> None:
     np.testing.assert_array_equal(back, pts)
     np.testing.assert_array_equal(ch["red"], 255)
     np.testing.assert_array_equal(ch["t"], 1.0)
+
+
+def test_point_cloud_data_is_spliced_as_base64_and_rest_sanitised() -> None:
+    raw = bytes(range(256)) * 10
+    data, n = to_json({"frame_id": "f", "bad": float("nan"), "data": raw})
+    back = json.loads(data)
+    assert base64.b64decode(back["data"]) == raw and back["bad"] is None and n == 1
+    assert json.loads(to_json({"data": b"\x01"})[0]) == {"data": "AQ=="}
