@@ -11,7 +11,8 @@ Runs on one core (threads pinned to 1). Prints a table and writes JSON if ``--js
 2. Memory of a fully explored 50 m forest map at 0.2 m: scans from a 4 m grid of poses
    over the whole forest, integrated at true poses.
 
-Usage: ``.venv/bin/python benchmarks/perception.py [--seconds 60] [--json out.json]``
+Usage: ``.venv/bin/python benchmarks/perception.py [--seconds 60] [--seed 0] [--json out.json]
+[--skip-full-map]``
 """
 
 from __future__ import annotations
@@ -124,7 +125,7 @@ def flight(seconds: float, seed: int) -> dict:
     m = VoxelMap(V, (w.lo, w.hi))
     ft = FrontierTracker(m, (w.lo, w.hi))
     t_cast, t_icp, t_odo, t_map, t_front, n_pts, delta_bytes = [], [], [], [], [], [], []
-    rejected = []
+    rejected, errors = [], []
     last_delta_version = 0
     n = int(round(seconds / PERIOD))
     for k in range(n):
@@ -135,6 +136,10 @@ def flight(seconds: float, seed: int) -> dict:
         n_pts.append(len(pts))
         res = odo.register(Scan(int(t * 1e9), pts, times))
         t_odo.append(res.ms)
+        truth_k = path(t + PERIOD / 2)
+        errors.append(
+            np.linalg.norm(body_pose_from_sensor(res.pose_world, bs)[:3, 3] - truth_k[:3, 3])
+        )
         if not res.ok:
             rejected.append((k, res.reason))
             continue
@@ -168,6 +173,8 @@ def flight(seconds: float, seed: int) -> dict:
         distance_m=dist,
         drift_m=err,
         drift_pct=100.0 * err / dist,
+        drift_max_m=float(np.max(errors)),
+        drift_at_30s_m=float(errors[min(len(errors) - 1, int(30 / PERIOD))]),
         height_error_m=float(est[2, 3] - gt[2, 3]),
         coverage=float(truth.coverage(m.known_centers(w.lo, w.hi))),
         frontiers=int(len(ft.frontiers)),
@@ -209,8 +216,11 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--skip-full-map", action="store_true")
     args = ap.parse_args()
-    res = {"flight": flight(args.seconds, args.seed), "full_map": full_map_memory(args.seed)}
+    res = {"flight": flight(args.seconds, args.seed)}
+    if not args.skip_full_map:
+        res["full_map"] = full_map_memory(args.seed)
     for section, values in res.items():
         print(f"[{section}]")
         for k, v in values.items():

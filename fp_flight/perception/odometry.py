@@ -53,8 +53,12 @@ class OdometryConfig:
     adaptive correlation threshold. KISS-ICP's defaults (2 m initial threshold, updated
     only above 0.1 m of motion per scan, which is exactly 1 m/s at 10 Hz) matched trunks
     6 m apart and drifted 3-5 % in the emulated sparse forest; these settings gave 0.5 %.
-    ``inlier_distance`` m and ``min_inlier_fraction``: an alignment with fewer source points
-    than that fraction within that distance of the local map is a failed registration.
+    ``inlier_distance`` m, ``min_inlier_fraction``, ``relative_inlier_fraction``: the fit
+    check. An alignment with fewer source points within ``inlier_distance`` of the local map
+    than ``min_inlier_fraction``, or than ``relative_inlier_fraction`` times the median of
+    the last 20 accepted scans, is a failed registration; after ``max_poor_fits`` poor fits
+    in a row the next registration is accepted anyway (flying into unmapped space must
+    not lock the odometry out), with ``reason`` saying so.
     """
 
     max_range: float = 10.0
@@ -74,7 +78,9 @@ class OdometryConfig:
     min_motion_th: float = 0.02
     fixed_threshold: float | None = None
     inlier_distance: float = 0.5
-    min_inlier_fraction: float = 0.8
+    min_inlier_fraction: float = 0.3
+    relative_inlier_fraction: float = 0.7
+    max_poor_fits: int = 3
     max_threads: int = 1
 
     def __post_init__(self) -> None:
@@ -106,10 +112,12 @@ class OdometryResult:
 
     ``pose_world`` (4, 4) world-from-sensor at ``stamp_ns`` (mid-sweep); ``ok`` False when
     the scan was rejected (``reason`` says why; the pose is then a constant-velocity
-    prediction). ``points_world`` (N, 3): the scan's points for mapping, in the world frame
-    (deskewed in-range points, then beyond-range points, which carve free space up to max
-    range); empty when not ok. ``n_points`` points registered; ``ms`` wall time of
-    :meth:`LidarOdometry.register`; ``counts`` the input filter's tally.
+    prediction); an accepted scan may carry a warning in ``reason``. ``points_world``
+    (N, 3): the scan's points for mapping, in the world frame (deskewed in-range points,
+    then beyond-range points, which carve free space up to max range); empty when not ok.
+    ``n_points`` points registered; ``ms`` wall time of :meth:`LidarOdometry.register`,
+    ``icp_ms`` of the KISS-ICP calls alone (deskew, voxelise, align, local map update; not
+    filtering, ground thinning or the fit check); ``counts`` the input filter's tally.
     """
 
     pose_world: np.ndarray
@@ -139,6 +147,8 @@ class LidarOdometry:
         self._last_stamp_ns: int | None = None
         self.n_rejected = 0
         self.last_inlier_fraction = 1.0
+        self._recent_fits: list[float] = []
+        self._poor_fits_in_a_row = 0
         self.n_registered = 0
 
     @property
@@ -177,7 +187,17 @@ class LidarOdometry:
         )
         new_pose = np.asarray(new_pose, np.float64)
         icp_ms += _ms(t_icp)
-        reason = self._implausible(new_pose, stamp) or self._poor_fit(source, new_pose)
+        reason = self._implausible(new_pose, stamp)
+        note = None
+        if reason is None:
+            reason = self._poor_fit(source, new_pose)
+            if reason is not None:
+                self._poor_fits_in_a_row += 1
+                if self._poor_fits_in_a_row > cfg.max_poor_fits:
+                    note, reason = f"accepted after {cfg.max_poor_fits} poor fits: {reason}", None
+            if reason is None:
+                self._poor_fits_in_a_row = 0
+                self._recent_fits = (self._recent_fits + [self.last_inlier_fraction])[-20:]
         if reason is not None:
             return self._reject(prediction, stamp, reason, counts, t0)
         t_icp = time.perf_counter()
@@ -194,7 +214,7 @@ class LidarOdometry:
         return OdometryResult(
             pose_world,
             True,
-            None,
+            note,
             int(source.shape[0]),
             _ms(t0),
             stamp,
@@ -221,8 +241,7 @@ class LidarOdometry:
         return np.vstack([source[~flat], kept])
 
     def _poor_fit(self, source: np.ndarray, pose_odom: np.ndarray) -> str | None:
-        """Reject an alignment where under ``min_inlier_fraction`` of (up to 400) source
-        points lie within ``inlier_distance`` of KISS-ICP's local map."""
+        """The fit check on (up to 400) source points; see :class:`OdometryConfig`."""
         cfg = self.config
         if cfg.min_inlier_fraction <= 0 or self._kiss.local_map.empty():
             return None
@@ -232,8 +251,11 @@ class LidarOdometry:
         dist, _ = tree.query(pts, distance_upper_bound=cfg.inlier_distance)
         frac = float(np.mean(np.isfinite(dist)))
         self.last_inlier_fraction = frac
-        if frac < cfg.min_inlier_fraction:
-            return f"poor fit: {frac:.2f} of points near the local map"
+        floor = cfg.min_inlier_fraction
+        if self._recent_fits:
+            floor = max(floor, cfg.relative_inlier_fraction * float(np.median(self._recent_fits)))
+        if frac < floor:
+            return f"poor fit: {frac:.2f} of points near the local map (< {floor:.2f})"
         return None
 
     def _implausible(self, new_pose: np.ndarray, stamp: int) -> str | None:
