@@ -1,6 +1,7 @@
 """Builders of ``foxglove.SceneEntity`` dicts for ``LogWriter.scene``.
 
-Positions are metres in ``frame_id`` (default ``world``, ENU); colours are RGBA in 0..1.
+Positions are metres in ``frame_id`` (default ``world``, ENU), rounded to 0.1 mm; colours
+are RGBA in 0..1, rounded to 0.001.
 Each builder returns one entity; an entity replaces the previous one with the same ``id``
 on the same topic, so per-step markers (frontiers, viewpoints, target, path) use fixed ids.
 """
@@ -58,14 +59,19 @@ def _colors(colors: Color | np.ndarray, n: int) -> np.ndarray:
     c = np.asarray(colors, dtype=float)
     if c.ndim == 1:
         c = np.broadcast_to(np.append(c, 1.0) if c.size == 3 else c, (n, 4))
-    return c
+    return np.round(c, 3)
+
+
+def _points(centers: np.ndarray) -> np.ndarray:
+    """(N, 3) float positions rounded to 0.1 mm (shorter, faster JSON; far below a voxel)."""
+    return np.round(np.asarray(centers, dtype=float).reshape(-1, 3), 4)
 
 
 def spheres(entity_id: str, t_ns: int, centers: np.ndarray, diameter: float = 0.3,
             colors: Color | np.ndarray = (0.2, 0.6, 1.0, 1.0),
             frame_id: str = "world") -> dict[str, Any]:
     """One entity with a sphere per row of ``centers`` (N, 3); ``colors`` one RGBA or (N, 4)."""
-    pts = np.asarray(centers, dtype=float).reshape(-1, 3)
+    pts = _points(centers)
     cols = _colors(colors, len(pts))
     ent = _base(entity_id, t_ns, frame_id)
     size = {"x": float(diameter), "y": float(diameter), "z": float(diameter)}
@@ -78,7 +84,7 @@ def cubes(entity_id: str, t_ns: int, centers: np.ndarray, edge: float,
           colors: Color | np.ndarray = (1.0, 0.6, 0.0, 0.8),
           frame_id: str = "world") -> dict[str, Any]:
     """One entity with an axis-aligned cube of ``edge`` metres per row of ``centers``."""
-    pts = np.asarray(centers, dtype=float).reshape(-1, 3)
+    pts = _points(centers)
     cols = _colors(colors, len(pts))
     ent = _base(entity_id, t_ns, frame_id)
     size = {"x": float(edge), "y": float(edge), "z": float(edge)}
@@ -90,7 +96,7 @@ def cubes(entity_id: str, t_ns: int, centers: np.ndarray, edge: float,
 def line_strip(entity_id: str, t_ns: int, points: np.ndarray, thickness: float = 0.05,
                rgba: Color = (0.1, 0.9, 0.3, 1.0), frame_id: str = "world") -> dict[str, Any]:
     """One entity with a line through ``points`` (N, 3), ``thickness`` metres."""
-    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    pts = _points(points)
     ent = _base(entity_id, t_ns, frame_id)
     ent["lines"] = [{"type": 0, "pose": pose((0.0, 0.0, 0.0)), "thickness": float(thickness),
                      "scale_invariant": False,
