@@ -39,8 +39,11 @@ def review_logs(logs: list[str | Path], out: str | None = None) -> tuple[Path, l
     doc: dict[str, object] = {"flights": summaries}
     if len(summaries) > 1:
         doc["comparison"] = {key: [s.get(key) for s in summaries] for key, _ in COMPARE_KEYS}
-    (d / "summary.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
-    (d / "report.html").write_text(render_html(flights, summaries), encoding="utf-8")
+    try:
+        (d / "summary.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+        (d / "report.html").write_text(render_html(flights, summaries), encoding="utf-8")
+    except OSError as err:
+        raise BadInput(f"--out {d}: cannot write the report: {err.strerror or err}") from None
     return d, summaries
 
 
