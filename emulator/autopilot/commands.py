@@ -119,7 +119,8 @@ def arm_refusal(v: Vehicle) -> str | None:
         return f"mode {v.mode.name} not armable"
     if v.rules.name == "ardupilot" and p["ARMING_CHECK"] == 0:
         return None
-    if v.mode.needs_pilot and not (v.rules.name == "px4" and p["COM_RC_IN_MODE"] == 4):
+    if v.mode.needs_pilot and not v.rc_connected and not (
+            v.rules.name == "px4" and p["COM_RC_IN_MODE"] == 4):
         return "RC not found" if v.rules.name == "ardupilot" else \
             "no manual control input"
     if battery_level(v) >= (2 if v.rules.name == "px4" else 1):

@@ -43,6 +43,9 @@ class VehicleConfig:
     hover_current_a: float = 18.0
     epoch_unix_s: float | None = None
     offboard_min_stream_s: float = 1.0
+    rc_connected: bool | None = None
+    """An RC receiver with centred sticks and throttle low, as in SITL (None: flavour default:
+    ArduCopter SITL has one, PX4 SITL has none). Without it manual modes refuse arming."""
     params: dict[str, float] = field(default_factory=dict)
     """Parameter overrides applied at boot, by name (e.g. ``{"MPC_XY_VEL_MAX": 1.0}``)."""
 

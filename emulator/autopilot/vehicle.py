@@ -89,6 +89,8 @@ class Vehicle:
                 raise ValueError(f"vehicle {config.system_id}: bad parameter override "
                                  f"{name}={value!r}")
         self.counters = Counters()
+        self.rc_connected = config.rc_connected if config.rc_connected is not None \
+            else config.flavor == "ardupilot"
         self._sink = FrameSink()
         self._mav = new_mavlink(self._sink, config.system_id, config.component_id)
         self._parsers: dict[int, M.MAVLink] = {}

@@ -17,8 +17,8 @@ from emulator.autopilot.params import ParamSpec, ParamStore
 class ModeSpec:
     """One flight mode: its name, HEARTBEAT custom_mode, behaviour and base_mode flags.
 
-    ``needs_pilot``: arming in this mode needs manual control input (which the emulator
-    never has), so pre-arm checks refuse it.
+    ``needs_pilot``: arming in this mode needs manual control input (an RC receiver, see
+    ``VehicleConfig.rc_connected``); sticks are always centred, so these modes hold.
     """
 
     name: str

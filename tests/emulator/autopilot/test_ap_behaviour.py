@@ -128,7 +128,7 @@ def test_offboard_loss_and_guided_timeout_run_on_vehicle_clock(lockstep):
 
 
 def test_ardupilot_prearm_refusals_are_honest(lockstep):
-    v, gcs = lockstep("ardupilot")
+    v, gcs = lockstep("ardupilot", rc_connected=False)
     assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_FAILED
     assert any(m.text.startswith("PreArm: RC") for m in gcs.of_type("STATUSTEXT"))
     assert gcs.set_mode("LAND") == M.MAV_RESULT_ACCEPTED

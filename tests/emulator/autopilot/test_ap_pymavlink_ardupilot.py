@@ -85,7 +85,9 @@ def test_pymavlink_guided_flight_over_tcp(ardu_server):
     assert cl.c.flightmode == "STABILIZE"
     v = srv.fleet.vehicles[0]
 
-    # pre-arm refuses STABILIZE (no RC); takeoff refused outside GUIDED
+    # LAND is not an armable mode; takeoff is refused outside GUIDED
+    cl.c.set_mode("LAND")
+    assert cl.ack(M.MAV_CMD_DO_SET_MODE) == M.MAV_RESULT_ACCEPTED
     assert cl.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_FAILED
     assert cl.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0) == M.MAV_RESULT_FAILED
 
