@@ -92,6 +92,18 @@ def flight_section(f: Flight, s: dict[str, Any]) -> str:
     ]
     for title, make in figures:
         parts.append(f"<h2>{_e(title)}</h2>{_img(make(), title)}")
+    links = [[f"uav{p['drone']}", peer, *c.values()] for p in s["per_drone"]
+             for peer, c in p["comms"].items()]
+    if links:
+        parts.append("<h2>Links (totals)</h2>")
+        parts.append(_table(links, ["drone", "peer", "bytes tx", "bytes rx", "packets tx",
+                                    "packets rx", "dropped"]))
+    mav = [[f"uav{p['drone']}", ", ".join(f"{k}: {v}" for k, v in p["mavlink"].items())]
+           for p in s["per_drone"] if p["mavlink"]]
+    if mav:
+        parts.append("<h2>MAVLink (most frequent)</h2>" + _table(mav, ["drone", "messages"]))
+    parts.append("<h2>Topics</h2>" + _table([[t, n] for t, n in s["topics"].items()],
+                                            ["topic", "messages"]))
     errors = [(t, n, m) for t, lvl, n, m in f.log_lines if lvl >= 3][:50]
     if errors:
         parts.append("<h2>Warnings and errors</h2>")
