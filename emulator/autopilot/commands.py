@@ -394,10 +394,9 @@ def _apply_target(v: Vehicle, t: setpoints.Target) -> None:
     v.setpoint_received(now)
     b = v.mode.behaviour
     if v.rules.name == "px4":
+        v.target = t  # kept while not in OFFBOARD too: PX4 flies the latest one on entry
         if b != "offboard":
             v.counters.setpoints_ignored += 1
-            return
-        v.target = t
         return
     # ArduCopter GUIDED: targets only fly once airborne after a takeoff
     if b != "guided" or not v.armed or v.landed or v.taking_off:

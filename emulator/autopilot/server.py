@@ -185,7 +185,9 @@ class TcpLink:
                 self._drop(sock)
 
     def _drop(self, sock: socket.socket) -> None:
-        self.clients.pop(sock, None)
+        c = self.clients.pop(sock, None)
+        if c is not None:
+            self.v.forget_link(c.link_id)
         try:
             self.sel.unregister(sock)
         except (KeyError, ValueError):

@@ -15,6 +15,7 @@ import math
 import random
 import struct
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -47,6 +48,7 @@ ARMED_GROUND_CURRENT_A = 4.0
 IDLE_CURRENT_A = 0.4
 
 LANDED = M.MAV_LANDED_STATE_ON_GROUND
+MAX_EVENTS = 1000
 
 
 @dataclass(frozen=True)
@@ -128,7 +130,7 @@ class Vehicle:
         self._sp_last_ns: int | None = None
         self._pending_failsafe: tuple[int, str] | None = None
         self._collision: Callable[[np.ndarray], bool] | None = None
-        self._events: list[VehicleEvent] = []
+        self._events: deque[VehicleEvent] = deque(maxlen=MAX_EVENTS)
         self.last_gcs_heartbeat_ns: int | None = None
         self.reported_pos = list(self.state.pos)
         self.reported_vel = [0.0, 0.0, 0.0]
@@ -202,9 +204,15 @@ class Vehicle:
         self._collision = fn
 
     def pop_events(self) -> list[VehicleEvent]:
-        """Drain the events (mode changes, failsafes, crashes) since the last call."""
-        out, self._events = self._events, []
+        """Drain the events (mode changes, failsafes, crashes) since the last call; the
+        newest MAX_EVENTS are kept if nobody drains them."""
+        out = list(self._events)
+        self._events.clear()
         return out
+
+    def forget_link(self, link: int) -> None:
+        """Drop the parser of a client that went away (TCP disconnect)."""
+        self._parsers.pop(link, None)
 
     def status_line(self) -> str:
         c, t = self.counters, self.truth
@@ -311,9 +319,8 @@ class Vehicle:
             self.failsafe_active = False
         b = spec.behaviour
         s = self.state
-        if b in ("hold", "guided"):
-            self.hold_pos = list(s.pos)
-            self.hold_yaw = s.yaw
+        self.hold_pos = list(s.pos)
+        self.hold_yaw = s.yaw
         if b == "guided" and old.behaviour != "guided":
             self.target = None
             self.takeoff_alt = 0.0
@@ -498,7 +505,13 @@ class Vehicle:
             self.event("landed", "touchdown")
         if not self.landed and self._collision is not None and not self.crashed:
             p = self.truth.position_enu
-            if self._collision(p):
+            try:
+                hit = bool(self._collision(p))
+            except Exception as err:  # noqa: BLE001 - the world's bug must not stop the loop
+                self.counters.handler_errors += 1
+                self.event("error", f"collision check failed: {err!r}")
+                hit = False
+            if hit:
                 self.crash("collision with obstacle at "
                            f"({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f})")
 

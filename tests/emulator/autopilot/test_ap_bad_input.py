@@ -144,3 +144,16 @@ def test_signing_rejects_unsigned_and_wrong_key(lockstep):
     wrong.signing.secret_key = b"\x01" * 32
     parsed = wrong.parse_buffer(raw) or []
     assert parsed and all(m.get_type() == "BAD_DATA" for m in parsed)
+
+
+def test_a_failing_world_hook_does_not_stop_the_vehicle(lockstep):
+    v, gcs = lockstep("px4")
+
+    def broken(_p):
+        raise RuntimeError("world bug")
+    v.set_collision_check(broken)
+    gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    gcs.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+    assert gcs.run(5, until=lambda: v.truth.position_enu[2] > 2.0)
+    assert v.counters.handler_errors > 0 and not v.crashed
+    assert len(v.pop_events()) <= 1000
