@@ -9,7 +9,8 @@ every call), the DP-GMM fast setting (adaptive bound, warm starts) and the K-mea
 same sequence of viewpoint sets, which evolves like a growing map: per call 5 % of the
 viewpoints go, 5 % new ones appear near the blobs, all move by 5 cm, and half-way a new blob
 appears. The paper setting runs until ``--paper-budget`` seconds per N are spent (at least
-one call): at N = 5000 that is one cold fit. All fits run on one thread (threadpoolctl).
+one call): at N = 5000 that is one cold fit. The settings take turns call by call, so the
+load of a busy machine hits them alike. All fits run on one thread (threadpoolctl).
 
 Part 2: routed information gain for N = 500 viewpoints on a synthetic, partially explored
 50 m x 50 m x 2 m forest (0.2 m voxels): the one Dijkstra (0.4 m blocks) plus the gains.
@@ -55,15 +56,19 @@ def sequence(n: int, reps: int, seed: int = 0) -> tuple[np.ndarray, list]:
     return centres[0], out
 
 
-def run(fp: FrontierPrioritizer, robot: np.ndarray, seq: list, budget: float | None = None):
-    """Latencies (ms) of successive calls; stops after ``budget`` s (at least one call)."""
-    lat = []
-    t0 = time.perf_counter()
+def run_interleaved(settings: dict, robot: np.ndarray, seq: list, budgets: dict) -> dict:
+    """Latencies (ms) of each setting's successive calls, the settings taking turns call by
+    call (so machine load hits them alike); a setting stops after its budget (s), if any."""
+    lat = {name: [] for name in settings}
+    spent = dict.fromkeys(settings, 0.0)
     for x, g in seq:
-        lat.append(fp.prioritize(x, g, robot).latency_ms)
-        if budget is not None and time.perf_counter() - t0 > budget:
-            break
-    return np.array(lat)
+        for name, fp in settings.items():
+            if name in budgets and spent[name] > budgets[name]:
+                continue
+            t0 = time.perf_counter()
+            lat[name].append(fp.prioritize(x, g, robot).latency_ms)
+            spent[name] += time.perf_counter() - t0
+    return {name: np.array(v) for name, v in lat.items()}
 
 
 def fmt(lat: np.ndarray) -> str:
@@ -80,14 +85,19 @@ def prioritize_table(sizes: list[int], reps: int, paper_budget: float) -> None:
     print("-" * len(head))
     for n in sizes:
         robot, seq = sequence(n, reps)
+        probe = FrontierPrioritizer(seed=0)  # K for K-means: the largest DP-GMM count seen
+        for x, g in seq:
+            probe.prioritize(x, g, robot)
+        k = probe.max_components_seen
         fast = FrontierPrioritizer(seed=0)
-        lat_fast = run(fast, robot, seq)
-        k = fast.max_components_seen
-        lat_km = run(FrontierPrioritizer("kmeans", n_clusters=k, seed=0), robot, seq)
-        lat_paper = run(FrontierPrioritizer.paper(seed=0), robot, seq, budget=paper_budget)
-        ratio = np.median(lat_fast) / np.median(lat_km)
-        print(f"{n:5d} | {k:3d} | {fmt(lat_paper)} | {fmt(lat_fast)} | {fmt(lat_km)}"
-              f"   fast/kmeans {ratio:.2f}x", flush=True)
+        lat = run_interleaved(
+            {"paper": FrontierPrioritizer.paper(seed=0), "fast": fast,
+             "kmeans": FrontierPrioritizer("kmeans", n_clusters=k, seed=0)},
+            robot, seq, budgets={"paper": paper_budget})
+        ratio = np.median(lat["fast"]) / np.median(lat["kmeans"])
+        print(f"{n:5d} | {k:3d} | {fmt(lat['paper'])} | {fmt(lat['fast'])} | "
+              f"{fmt(lat['kmeans'])}   fast/kmeans {ratio:.2f}x, fast cold fits "
+              f"{fast.cold_fits}", flush=True)
 
 
 def gain_benchmark(n: int = 500, reps: int = 7) -> None:

@@ -13,9 +13,10 @@ Settings:
   adapts to the effective component count (starts at ``initial_bound``, doubles and refits
   while fewer than ``spare`` prior-only components remain, never above N // 2), (2) warm
   starts from the previous fit while the bound is unchanged and the previous fit explains
-  the new viewpoints (else a cold fit: a warm one would not find a new blob), (3) at most
-  ``warm_max_iter`` EM iterations from a warm start, with a convergence tolerance per
-  viewpoint (``tol_per_point``) instead of on the total lower bound, (4) the (N, K)
+  the new viewpoints (else a cold fit: a warm one would not find a new blob), (3) one
+  variational EM step per call from a warm start (``warm_max_iter`` = 1; the fit keeps
+  converging across calls while the map changes slowly, and agrees with the paper setting
+  as closely as 30 steps do in the tests), (4) the (N, K)
   responsibilities for logging computed only when read.
 
 Effective components: mixture weight >= ``min_weight`` and expected count N * alpha_k >=
@@ -102,7 +103,7 @@ class FrontierPrioritizer:
             effective count (the usual check that a truncated DP is not binding); when fewer
             are left it doubles and refits cold; when it exceeds 2 (k_eff + spare) it shrinks
             to k_eff + 2 spare for the next call.
-        max_iter: EM iterations of a cold fit; ``warm_max_iter``: of a warm one.
+        max_iter: EM iterations of a cold fit; ``warm_max_iter``: at most, of a warm one.
         tol: EM convergence tolerance on the lower bound (scikit-learn's ``tol``; it is on the
             total lower bound, so it tightens with N).
         tol_per_point: per-viewpoint tolerance of warm fits: they stop when the lower bound
@@ -128,7 +129,7 @@ class FrontierPrioritizer:
         initial_bound: int = 10,
         spare: int = 3,
         max_iter: int = 100,
-        warm_max_iter: int = 30,
+        warm_max_iter: int = 1,
         tol: float = 1e-3,
         tol_per_point: float = 1e-4,
         init_params: str = "kmeans",
@@ -142,7 +143,10 @@ class FrontierPrioritizer:
         if max_components is not None and max_components < 1:
             raise ValueError(f"max_components must be >= 1, got {max_components}")
         if clustering == "kmeans" and (n_clusters or max_components) is None:
-            raise ValueError("kmeans needs n_clusters (or max_components): K is fixed")
+            raise ValueError(
+                "kmeans needs n_clusters (or max_components, e.g. planner.max_components): K is "
+                "fixed, in the paper to the largest DP-GMM count seen in the matching DP-GMM "
+                "runs (FrontierPrioritizer.max_components_seen)")
         self.clustering = clustering
         self.max_components = max_components
         self.seed = seed
@@ -164,13 +168,14 @@ class FrontierPrioritizer:
         self._bound: int = initial_bound
         self._previous: tuple[np.ndarray, np.ndarray] | None = None
         self.last_fit_iterations = 0
+        self.cold_fits = 0
 
     @classmethod
     def paper(cls, seed: int = 0, max_components: int | None = None) -> FrontierPrioritizer:
         """The paper's setting: bound N // 2, cold k-means-initialised fit on every call."""
         return cls(
             "dpgmm", max_components, seed, warm_start=False, adaptive_bound=False,
-            init_params="kmeans", max_iter=100, warm_max_iter=100, tol_per_point=0.0,
+            init_params="kmeans", max_iter=100,
         )
 
     def reset(self) -> None:
@@ -246,6 +251,7 @@ class FrontierPrioritizer:
                 and not self._novel(x)
             )
             if not warm:
+                self.cold_fits += 1
                 model = BayesianGaussianMixture(
                     n_components=bound,
                     covariance_type="diag",
