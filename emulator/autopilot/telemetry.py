@@ -234,11 +234,14 @@ class StreamScheduler:
             return []
         out = []
         nd_map = self.next_due
+        earliest = 2**62
         for mid, period in self.period.items():
             nd = nd_map.get(mid)
             if nd is None or now_ns >= nd:
                 out.append(mid)
                 nxt = (nd if nd is not None else now_ns) + period
-                nd_map[mid] = nxt if nxt > now_ns else now_ns + period
-        self._earliest = min(nd_map[m] for m in self.period) if self.period else 2**62
+                nd = nd_map[mid] = nxt if nxt > now_ns else now_ns + period
+            if nd < earliest:
+                earliest = nd
+        self._earliest = earliest
         return out
