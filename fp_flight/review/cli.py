@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 
 from fp_flight.errors import BadInput
+from fp_flight.logging.encode import to_json
 from fp_flight.logging.reader import check_mcap
 from fp_flight.review.load import load_flight
 from fp_flight.review.metrics import summarise
@@ -40,7 +41,8 @@ def review_logs(logs: list[str | Path], out: str | None = None) -> tuple[Path, l
     if len(summaries) > 1:
         doc["comparison"] = {key: [s.get(key) for s in summaries] for key, _ in COMPARE_KEYS}
     try:
-        (d / "summary.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+        clean = json.loads(to_json(doc)[0])          # NaN/inf -> null: always valid JSON
+        (d / "summary.json").write_text(json.dumps(clean, indent=2) + "\n", encoding="utf-8")
         (d / "report.html").write_text(render_html(flights, summaries), encoding="utf-8")
     except OSError as err:
         raise BadInput(f"--out {d}: cannot write the report: {err.strerror or err}") from None
