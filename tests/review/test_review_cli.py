@@ -162,7 +162,12 @@ def test_malformed_and_nan_messages_do_not_break_review(tmp_path: Path) -> None:
         log.point_cloud("/uav0/map", 10**9, "world", np.array([[1, 2, 3]]))
     res = _cli(str(path), "--out", str(tmp_path / "r"))
     assert res.returncode == 0, res.stderr
-    s = json.loads((tmp_path / "r" / "summary.json").read_text())["flights"][0]
+
+    def no_nan(c: str) -> None:
+        raise AssertionError(f"summary.json has {c}")
+
+    text = (tmp_path / "r" / "summary.json").read_text()
+    s = json.loads(text, parse_constant=no_nan)["flights"][0]
     assert s["unparsed_messages"] >= 1
     assert s["per_drone"][0]["path_length_m"] == pytest.approx(3.9, abs=0.3)
 
