@@ -1,13 +1,16 @@
 """Perception benchmark: per-scan timings, map memory and accuracy in the emulated forest.
 
 Runs on one core (threads pinned to 1). Prints a table and writes JSON if ``--json`` given.
+Times: ``ms_*`` are wall-clock medians, ``cpu_ms_*`` medians of the thread's CPU time
+(less sensitive to other processes sharing the cores).
 
-1. A 60 s flight at 1 m/s (600 scans of ~20k points, Mid-360-like LiDAR in the body-aligned
-   height-observable FoV) through the sparse 50 m forest, along a trunk-clear route across
-   the forest, a turn and part of the way back: median ray casting, KISS-ICP,
-   map update (with free-space carving) and frontier update times; translation drift as a
-   percentage of distance flown; occupied-voxel precision/recall against ground truth
-   (strict and with one voxel of tolerance); map delta sizes per second of flight.
+1. A 60 s flight at 1 m/s (600 scans of ~20k points, Mid-360-like LiDAR in the
+   body-aligned height-observable FoV) through the sparse 50 m forest, along a trunk-clear
+   route across the forest, a turn (yaw rate <= 1.5 rad/s) and part of the way back:
+   median ray casting, KISS-ICP, map update (with free-space carving) and frontier update
+   times; translation drift as a percentage of distance flown; occupied-voxel
+   precision/recall against ground truth (strict and with one voxel of tolerance); map
+   delta sizes per second of flight.
 2. Memory of a fully explored 50 m forest map at 0.2 m: scans from a 4 m grid of poses
    over the whole forest, integrated at true poses.
 
@@ -63,7 +66,7 @@ def make_path(w, seconds: float):
     for x, y, r in w.trunks:
         clear = np.minimum(clear, np.hypot(gx - x, gy - y) - r)
     cost = 1.0 + 50.0 * np.exp(-np.clip(clear - 0.5, 0, None) / 0.3) + 1e6 * (clear < 0.6)
-    legs = [((3.0, 20.0), (47.0, 22.0)), ((47.0, 22.0), (47.0, 30.0)), ((47.0, 30.0), (3.0, 30.0))]
+    legs = [((3.0, 20.0), (45.0, 22.0)), ((45.0, 22.0), (45.0, 32.0)), ((45.0, 32.0), (3.0, 32.0))]
     pts = []
     for a, b in legs:
         ia = tuple(int(v / res) for v in a)
@@ -71,7 +74,7 @@ def make_path(w, seconds: float):
         route, _ = route_through_array(cost, ia, ib, fully_connected=True, geometric=True)
         pts.append((np.array(route) + 0.5) * res)
     xy = np.concatenate(pts)
-    k = 9  # smooth corners (moving average), keep the ends
+    k = 16  # smooth corners (moving average over 8 m), keep the ends
     pad = np.pad(xy, ((k, k), (0, 0)), mode="edge")
     xy = np.stack(
         [np.convolve(pad[:, i], np.ones(2 * k + 1) / (2 * k + 1), "valid") for i in (0, 1)], 1
@@ -87,12 +90,15 @@ def make_path(w, seconds: float):
         raise RuntimeError("benchmark path collides with a trunk")
 
     def pose(t):
-        s0 = float(np.clip(t, 0.0, s_along[-1]))
+        s0 = float(np.clip(t, 0.0, s_along[-1]))  # 1 m/s: arc length = time
         px, py = np.interp(s0, s_along, xy[:, 0]), np.interp(s0, s_along, xy[:, 1])
         qx = np.interp(s0 + 0.5, s_along, xy[:, 0])
         qy = np.interp(s0 + 0.5, s_along, xy[:, 1])
         return pose_matrix(float(px), float(py), ALT, yaw=float(np.arctan2(qy - py, qx - px)))
 
+    yaw = np.unwrap([np.arctan2(pose(t)[1, 0], pose(t)[0, 0]) for t in ts])
+    if np.max(np.abs(np.diff(yaw))) / 0.05 > 1.5:
+        raise RuntimeError("benchmark path turns faster than 1.5 rad/s")
     return pose, float(s_along[-1])
 
 
@@ -126,15 +132,22 @@ def flight(seconds: float, seed: int) -> dict:
     ft = FrontierTracker(m, (w.lo, w.hi))
     t_cast, t_icp, t_odo, t_map, t_front, n_pts, delta_bytes = [], [], [], [], [], [], []
     rejected, errors = [], []
+    cpu: dict[str, list[float]] = {
+        k: []
+        for k in ("ray_casting", "kiss_icp", "odometry_total", "map_update", "frontier_update")
+    }
     last_delta_version = 0
     n = int(round(seconds / PERIOD))
     for k in range(n):
         t = k * PERIOD
-        c0 = time.perf_counter()
+        c0, u0 = time.perf_counter(), time.thread_time()
         pts, times = lidar.scan(lidar.sensor_pose(path(t)), lidar.sensor_pose(path(t + PERIOD)))
         t_cast.append((time.perf_counter() - c0) * 1e3)
+        cpu["ray_casting"].append((time.thread_time() - u0) * 1e3)
         n_pts.append(len(pts))
+        u0 = time.thread_time()
         res = odo.register(Scan(int(t * 1e9), pts, times))
+        cpu["odometry_total"].append((time.thread_time() - u0) * 1e3)
         t_odo.append(res.ms)
         truth_k = path(t + PERIOD / 2)
         errors.append(
@@ -144,9 +157,14 @@ def flight(seconds: float, seed: int) -> dict:
             rejected.append((k, res.reason))
             continue
         t_icp.append(res.icp_ms)
+        cpu["kiss_icp"].append(odo.last_icp_cpu_ms)
+        u0 = time.thread_time()
         st = m.integrate(res.origin_world, res.points_world, 10.0)
+        u1 = time.thread_time()
         t_map.append(st.ms)
         ft.update()
+        cpu["map_update"].append((u1 - u0) * 1e3)
+        cpu["frontier_update"].append((time.thread_time() - u1) * 1e3)
         t_front.append(ft.last_ms)
         if k % 10 == 9:
             d = m.delta_since(last_delta_version)
@@ -181,6 +199,7 @@ def flight(seconds: float, seed: int) -> dict:
         map_mb=m.nbytes() / 1e6,
         delta_kb_per_s_median=float(np.median(delta_bytes)) / 1e3 if delta_bytes else 0.0,
     )
+    out.update({f"cpu_ms_{k}": float(np.median(v)) for k, v in cpu.items()})
     out.update(scores(m, truth, w.lo, w.hi))
     return out
 

@@ -147,6 +147,7 @@ class LidarOdometry:
         self._last_stamp_ns: int | None = None
         self.n_rejected = 0
         self.last_inlier_fraction = 1.0
+        self.last_icp_cpu_ms = 0.0  # CPU time of the KISS-ICP calls of the last accepted scan
         self._recent_fits: list[float] = []
         self._poor_fits_in_a_row = 0
         self.n_registered = 0
@@ -168,15 +169,15 @@ class LidarOdometry:
             return self._reject(prediction, stamp, f"too few points ({len(clean)})", counts, t0)
         if self._last_stamp_ns is not None and stamp <= self._last_stamp_ns:
             return self._reject(kiss.last_pose, stamp, "scan older than the last", counts, t0)
-        t_icp = time.perf_counter()
+        t_icp, c_icp = time.perf_counter(), time.thread_time()
         norm_t = np.clip(clean.times / cfg.scan_period_s, 0.0, 1.0)
         frame = kiss.preprocessor.preprocess(clean.points, norm_t, kiss.last_delta)
         source, frame_down = kiss.voxelize(frame)
         if self.config.dense_source:
             source = frame_down
-        icp_ms = _ms(t_icp)
+        icp_ms, icp_cpu = _ms(t_icp), time.thread_time() - c_icp
         source = self._thin_horizontal(source, prediction)
-        t_icp = time.perf_counter()
+        t_icp, c_icp = time.perf_counter(), time.thread_time()
         sigma = kiss.adaptive_threshold.get_threshold()
         new_pose = kiss.registration.align_points_to_map(
             points=source,
@@ -186,7 +187,7 @@ class LidarOdometry:
             kernel=sigma,
         )
         new_pose = np.asarray(new_pose, np.float64)
-        icp_ms += _ms(t_icp)
+        icp_ms, icp_cpu = icp_ms + _ms(t_icp), icp_cpu + time.thread_time() - c_icp
         reason = self._implausible(new_pose, stamp)
         note = None
         if reason is None:
@@ -200,12 +201,13 @@ class LidarOdometry:
                 self._recent_fits = (self._recent_fits + [self.last_inlier_fraction])[-20:]
         if reason is not None:
             return self._reject(prediction, stamp, reason, counts, t0)
-        t_icp = time.perf_counter()
+        t_icp, c_icp = time.perf_counter(), time.thread_time()
         kiss.adaptive_threshold.update_model_deviation(np.linalg.inv(prediction) @ new_pose)
         kiss.local_map.update(frame_down, new_pose)
         kiss.last_delta = np.linalg.inv(kiss.last_pose) @ new_pose
         kiss.last_pose = new_pose
         icp_ms += _ms(t_icp)
+        self.last_icp_cpu_ms = (icp_cpu + time.thread_time() - c_icp) * 1e3
         self._last_stamp_ns = stamp
         self.n_registered += 1
         pose_world = self.T_world_start @ new_pose
