@@ -78,9 +78,11 @@ def fmt(lat: np.ndarray) -> str:
 
 
 def prioritize_table(sizes: list[int], reps: int, paper_budget: float) -> None:
-    print("prioritize latency, ms: median / p95 / first call (calls); one thread")
+    print("prioritize latency, ms: median / p95 / first call (calls); one thread; fast/K-means:"
+          " ratio of medians, median of paired per-call ratios; cold: fast-setting cold fits")
     head = f"{'N':>5} | {'K':>3} | " + " | ".join(
-        f"{s:^34}" for s in ("DP-GMM paper (N/2, cold)", "DP-GMM fast", "K-means (K fixed)"))
+        f"{s:^34}" for s in ("DP-GMM paper (N/2, cold)", "DP-GMM fast", "K-means (K fixed)")
+    ) + " | fast/K-means | cold"
     print(head)
     print("-" * len(head))
     for n in sizes:
@@ -95,9 +97,10 @@ def prioritize_table(sizes: list[int], reps: int, paper_budget: float) -> None:
              "kmeans": FrontierPrioritizer("kmeans", n_clusters=k, seed=0)},
             robot, seq, budgets={"paper": paper_budget})
         ratio = np.median(lat["fast"]) / np.median(lat["kmeans"])
+        paired = np.median(lat["fast"] / lat["kmeans"])  # adjacent calls: alike load
         print(f"{n:5d} | {k:3d} | {fmt(lat['paper'])} | {fmt(lat['fast'])} | "
-              f"{fmt(lat['kmeans'])}   fast/kmeans {ratio:.2f}x, fast cold fits "
-              f"{fast.cold_fits}", flush=True)
+              f"{fmt(lat['kmeans'])} | {ratio:5.2f} {paired:6.2f} | {fast.cold_fits:4d}",
+              flush=True)
 
 
 def gain_benchmark(n: int = 500, reps: int = 7) -> None:

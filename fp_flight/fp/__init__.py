@@ -4,9 +4,31 @@
     fp = FrontierPrioritizer()            # fast setting; FrontierPrioritizer.paper() = paper
     pr = fp.prioritize(positions, gains, robot_position)
     target = pr.positions[pr.order[0]]
+
+Pipeline on a voxel map: ``generate_viewpoints`` (one per frontier) -> ``merge_viewpoints``
+(own + peers') -> ``information_gain`` (one Dijkstra, routed gains) -> ``prioritize``
+(inline, or beside the control loop with ``PrioritizerWorker``).
 """
 
+from fp_flight.fp.gain import GainResult, SensorModel, gain_in_crop, information_gain
+from fp_flight.fp.merge import Merged, ViewpointSet, merge_viewpoints
 from fp_flight.fp.priorities import Priorities
 from fp_flight.fp.prioritizer import FrontierPrioritizer
+from fp_flight.fp.viewpoints import Viewpoints, generate_viewpoints, viewpoints_in_crop
+from fp_flight.fp.worker import PrioritizerWorker
 
-__all__ = ["FrontierPrioritizer", "Priorities"]
+__all__ = [
+    "FrontierPrioritizer",
+    "GainResult",
+    "Merged",
+    "Priorities",
+    "PrioritizerWorker",
+    "SensorModel",
+    "ViewpointSet",
+    "Viewpoints",
+    "gain_in_crop",
+    "generate_viewpoints",
+    "information_gain",
+    "merge_viewpoints",
+    "viewpoints_in_crop",
+]

@@ -15,8 +15,8 @@ Settings:
   starts from the previous fit while the bound is unchanged and the previous fit explains
   the new viewpoints (else a cold fit: a warm one would not find a new blob), (3) one
   variational EM step per call from a warm start (``warm_max_iter`` = 1; the fit keeps
-  converging across calls while the map changes slowly, and agrees with the paper setting
-  as closely as 30 steps do in the tests), (4) the (N, K)
+  converging across calls while the map changes slowly; measured on 60 evolving sets it
+  agrees with the paper setting as closely as up to 30 steps do), (4) the (N, K)
   responsibilities for logging computed only when read.
 
 Effective components: mixture weight >= ``min_weight`` and expected count N * alpha_k >=
