@@ -168,3 +168,37 @@ def unpack_points(message: Mapping[str, Any]) -> tuple[np.ndarray, dict[str, np.
         out[f["name"]] = np.ascontiguousarray(raw[:, off:off + size]).view(dtype).reshape(-1)
     pts = np.stack([out.pop(a) for a in ("x", "y", "z")], axis=1).astype(np.float32, copy=False)
     return pts, out
+
+
+OCCUPANCY_UNKNOWN, OCCUPANCY_FREE, OCCUPANCY_OCCUPIED = 0, 1, 2
+
+
+def voxel_grid_message(grid: np.ndarray, origin: Sequence[float],
+                       cell_size: float | Sequence[float], field_name: str = "occupancy"
+                       ) -> dict[str, Any]:
+    """The body of a ``foxglove.VoxelGrid`` (without timestamp and frame_id) of ``grid``,
+    a (nz, ny, nx) uint8 array indexed [z, y, x]; ``origin``: world position (m) of the
+    corner of cell [0, 0, 0]; ``cell_size``: edge (m), one value or (x, y, z)."""
+    g = np.ascontiguousarray(grid, dtype=np.uint8)
+    if g.ndim != 3:
+        raise ValueError(f"voxel grid must be (nz, ny, nx), got shape {g.shape}")
+    nz, ny, nx = g.shape
+    cs = np.broadcast_to(np.asarray(cell_size, dtype=float), (3,))
+    return {"pose": pose(origin), "row_count": ny, "column_count": nx,
+            "cell_size": vec3(cs), "depth_stride": nx * ny, "row_stride": nx,
+            "cell_stride": 1, "fields": [{"name": field_name, "offset": 0, "type": UINT8}],
+            "data": g.tobytes()}
+
+
+def unpack_voxel_grid(message: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(grid (nz, ny, nx) uint8 of the first field, origin (3,), cell size (3,)) of a
+    decoded ``foxglove.VoxelGrid`` with one-byte cells. ``ValueError`` if inconsistent."""
+    data = np.frombuffer(base64.b64decode(message["data"]), dtype=np.uint8)
+    nx, ny = int(message["column_count"]), int(message["row_count"])
+    if int(message["cell_stride"]) != 1 or int(message["row_stride"]) != nx \
+            or nx * ny == 0 or data.size % (nx * ny):
+        raise ValueError("unsupported voxel grid layout")
+    p = message["pose"]["position"]
+    c = message["cell_size"]
+    return (data.reshape(-1, ny, nx), np.array([p["x"], p["y"], p["z"]], dtype=float),
+            np.array([c["x"], c["y"], c["z"]], dtype=float))

@@ -1,6 +1,7 @@
 """JSON schemas of every message type in an fp-flight MCAP log.
 
-Foxglove well-known types (``foxglove.PointCloud``, ``foxglove.PoseInFrame``,
+Foxglove well-known types (``foxglove.PointCloud``, ``foxglove.VoxelGrid``,
+``foxglove.PoseInFrame``,
 ``foxglove.FrameTransform``, ``foxglove.SceneUpdate``, ``foxglove.Log``) follow the field
 names, types and enums of the foxglove/schemas JSON schemas, so Foxglove recognises them by
 name and shows them in its 3D, plot and log panels. ``foxglove.SceneUpdate`` is spelled out
@@ -69,6 +70,22 @@ POINT_CLOUD = _obj({
     "data": {"type": "string", "contentEncoding": "base64"},
 }, required=["timestamp", "frame_id", "pose", "point_stride", "fields", "data"],
     title="foxglove.PointCloud")
+
+VOXEL_GRID = _obj({
+    "timestamp": TIME,
+    "frame_id": STRING,
+    "pose": POSE,
+    "row_count": {"type": "integer", "minimum": 0},
+    "column_count": {"type": "integer", "minimum": 0},
+    "cell_size": VECTOR3,
+    "depth_stride": {"type": "integer", "minimum": 0},
+    "row_stride": {"type": "integer", "minimum": 0},
+    "cell_stride": {"type": "integer", "minimum": 0},
+    "fields": _array(PACKED_ELEMENT_FIELD),
+    "data": {"type": "string", "contentEncoding": "base64"},
+}, required=["timestamp", "frame_id", "pose", "row_count", "column_count", "cell_size",
+             "depth_stride", "row_stride", "cell_stride", "fields", "data"],
+    title="foxglove.VoxelGrid")
 
 POSE_IN_FRAME = _obj({"timestamp": TIME, "frame_id": STRING, "pose": POSE},
                      required=["timestamp", "frame_id", "pose"], title="foxglove.PoseInFrame")
@@ -171,6 +188,7 @@ GENERIC = {"type": "object", "title": "fp_flight.Json"}
 
 SCHEMAS: dict[str, Json] = {
     "foxglove.PointCloud": POINT_CLOUD,
+    "foxglove.VoxelGrid": VOXEL_GRID,
     "foxglove.PoseInFrame": POSE_IN_FRAME,
     "foxglove.FrameTransform": FRAME_TRANSFORM,
     "foxglove.SceneUpdate": SCENE_UPDATE,

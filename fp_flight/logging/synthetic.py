@@ -5,9 +5,10 @@ Drones fly between random waypoints in a 50 x 50 m area within ``v_max`` and ``a
 (world ENU); the "estimate" drifts from the "truth" by a random walk; coverage rises as
 1 - exp(-t / tau). Rates per drone: setpoint, state and MAVLink tx at 20 Hz; pose, tf,
 truth pose and MAVLink rx (LOCAL_POSITION_NED 10 Hz, ATTITUDE 10 Hz, HEARTBEAT 1 Hz) at
-10 Hz; scans every ``scan_period_s`` (``scan_points`` points); map snapshots every
-``map_period_s``; map_stats, fp, comms, frontiers, viewpoints, target, path at 1 Hz; a
-soft-clustering frame every 10 s. Not physics - just plausible numbers in the right shape.
+10 Hz; scans every ``scan_period_s`` (``scan_points`` points); map snapshots (point
+cloud and voxel grid) every ``map_period_s``; map_stats, fp, comms, frontiers,
+viewpoints, target, path at 1 Hz; a soft-clustering frame every 10 s. Not physics - just
+plausible numbers in the right shape.
 """
 
 from __future__ import annotations
@@ -96,6 +97,10 @@ def write_synthetic_log(path: str | Path, cfg: SyntheticFlight = SyntheticFlight
     scan_every = max(1, round(cfg.scan_period_s * TICK_HZ))
     map_every = max(1, round(cfg.map_period_s * TICK_HZ))
     seen = np.zeros(len(trees), dtype=bool)
+    gy, gx = (np.mgrid[0:250, 0:250] + 0.5) * 0.2          # 50 x 50 m at 0.2 m, 2 m high
+    tree_grid = np.ones((10, 250, 250), dtype=np.uint8)    # free, trees occupied
+    ti = np.clip((trees / 0.2).astype(int), 0, 249)
+    tree_grid[:, ti[:, 1], ti[:, 0]] = 2
     for k in range(pos.shape[1]):
         t_ns = k * 1_000_000_000 // TICK_HZ
         t = k / TICK_HZ
@@ -191,6 +196,10 @@ def write_synthetic_log(path: str | Path, cfg: SyntheticFlight = SyntheticFlight
                     "means": rng.uniform(0, 50, (5, 3)), "weights": rng.dirichlet(np.ones(5))},
                     t_ns)
             if k % map_every == 0:
+                known = np.hypot(gx - p[0], gy - p[1]) < 10.0 + 20.0 * cover
+                log.voxel_grid(topics.uav(i, "map_grid"), t_ns,
+                               np.where(known, tree_grid, 0).astype(np.uint8), (0.0, 0.0, 0.5),
+                               0.2)
                 occ = trees[seen]
                 col = np.repeat(occ, 20, axis=0)
                 cloud = np.column_stack([col, np.tile(np.linspace(0, 3, 20), len(occ))])

@@ -25,6 +25,10 @@ topic                          schema                     content
 /uav{i}/map                    foxglove.PointCloud        occupied voxel centres, frame "world",
                                                           float32 x, y, z; every
                                                           ``logging.map_period`` s
+/uav{i}/map_grid               foxglove.VoxelGrid         the same map as a dense uint8 grid
+                                                          (field "occupancy": 0 unknown, 1
+                                                          free, 2 occupied), ~50x smaller
+                                                          than /map once compressed
 /uav{i}/map_stats              fp_flight.MapStats         voxel counts (known, free, occupied),
                                                           frontiers, coverage_estimate (0..1)
 /uav{i}/frontiers              foxglove.SceneUpdate       frontier voxels (cubes or spheres)
@@ -93,6 +97,7 @@ CATALOGUE: tuple[TopicSpec, ...] = (
     TopicSpec("/uav{i}/pose", "foxglove.PoseInFrame", "estimated world pose"),
     TopicSpec("/uav{i}/scan", "foxglove.PointCloud", "scan, frame uav{i}/lidar, x y z t"),
     TopicSpec("/uav{i}/map", "foxglove.PointCloud", "occupied voxel centres, world frame"),
+    TopicSpec("/uav{i}/map_grid", "foxglove.VoxelGrid", "dense occupancy grid, world frame"),
     TopicSpec("/uav{i}/map_stats", "fp_flight.MapStats", "voxel counts, coverage estimate"),
     TopicSpec("/uav{i}/frontiers", "foxglove.SceneUpdate", "frontier voxels"),
     TopicSpec("/uav{i}/viewpoints", "foxglove.SceneUpdate", "viewpoints by priority/cluster"),

@@ -36,7 +36,15 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from fp_flight.logging import topics
-from fp_flight.logging.encode import pack_points, pose, quat, stamp, to_json, vec3
+from fp_flight.logging.encode import (
+    pack_points,
+    pose,
+    quat,
+    stamp,
+    to_json,
+    vec3,
+    voxel_grid_message,
+)
 from fp_flight.logging.run_info import package_versions
 from fp_flight.logging.schemas import SCHEMAS, schema_bytes
 
@@ -221,6 +229,20 @@ class LogWriter:
         msg = {"timestamp": stamp(max(int(t_ns), 0)), "frame_id": frame_id,
                "pose": pose(origin), "point_stride": stride, "fields": fields, "data": data}
         return self.write(topic, "foxglove.PointCloud", msg, t_ns, _size=len(data))
+
+    def voxel_grid(self, topic: str, t_ns: int, grid: np.ndarray, origin: Sequence[float],
+                   cell_size: float | Sequence[float], frame_id: str = "world",
+                   field_name: str = "occupancy") -> bool:
+        """``foxglove.VoxelGrid`` of ``grid`` (nz, ny, nx) uint8 indexed [z, y, x]
+        (e.g. 0 unknown, 1 free, 2 occupied); ``origin``: position (m) of the corner of
+        cell [0, 0, 0] in ``frame_id``; ``cell_size``: metres. Copied here."""
+        try:
+            body = voxel_grid_message(grid, origin, cell_size, field_name)
+        except (ValueError, TypeError):
+            self._count_bad(topic)
+            return False
+        msg = {"timestamp": stamp(max(int(t_ns), 0)), "frame_id": frame_id, **body}
+        return self.write(topic, "foxglove.VoxelGrid", msg, t_ns, _size=len(body["data"]))
 
     def scene(self, topic: str, t_ns: int, entities: Iterable[Mapping[str, Any]],
               delete_all: bool = False) -> bool:

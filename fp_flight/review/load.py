@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from fp_flight.logging import topics
-from fp_flight.logging.encode import unpack_points
+from fp_flight.logging.encode import OCCUPANCY_OCCUPIED, unpack_points, unpack_voxel_grid
 from fp_flight.logging.reader import LogReader
 from fp_flight.mission import Mission, MissionError, mission_from_dict
 
@@ -166,7 +166,7 @@ def load_flight(path: str | Path) -> Flight:
     rows: dict[tuple[int, str], list[Any]] = defaultdict(list)
     modes: dict[int, list[tuple[float, str]]] = defaultdict(list)
     resp: dict[int, list[tuple[float, bytes]]] = defaultdict(list)
-    last_map: dict[int, bytes] = {}
+    last_map: dict[tuple[int, str], bytes] = {}
     mav: dict[int, Counter[str]] = defaultdict(Counter)
     scans: Counter[int] = Counter()
     counts: Counter[str] = Counter()
@@ -194,8 +194,8 @@ def load_flight(path: str | Path) -> Flight:
             continue
         t = m.log_time_ns * 1e-9
         try:
-            if leaf == "map" and i is not None:
-                last_map[i] = m.data
+            if leaf in ("map", "map_grid") and i is not None:
+                last_map[(i, leaf)] = m.data
                 continue
             if leaf == "fp/responsibility" and i is not None:
                 resp[i].append((t, m.data))
@@ -244,7 +244,8 @@ def load_flight(path: str | Path) -> Flight:
     meta_mission = _metadata_mission(meta)
     if not n_team and meta_mission is not None:
         n_team = meta_mission.team.count
-    indices = sorted({i for (i, _k) in rows if i is not None} | set(scans) | set(last_map)
+    indices = sorted({i for (i, _k) in rows if i is not None} | set(scans)
+                     | {i for i, _leaf in last_map}
                      | set(resp) | set(mav) | set(range(n_team)))
     drones = {i: _drone(i, rows, modes.get(i, []), t_end * 1e-9) for i in indices}
     for i, frames in resp.items():
@@ -255,9 +256,10 @@ def load_flight(path: str | Path) -> Flight:
                 drones[i].responsibility_t = t
             except ValueError:
                 bad += 1
-    for i, data in last_map.items():
-        try:
-            drones[i].map_points, _ = unpack_points(json.loads(data))
+    for (i, leaf), data in sorted(last_map.items(), key=lambda kv: kv[0][1] == "map"):
+        try:   # the point cloud (sorted last) wins over the grid when both exist
+            drones[i].map_points = (unpack_points(json.loads(data))[0] if leaf == "map"
+                                    else _grid_occupied(json.loads(data)))
         except (ValueError, KeyError, TypeError):
             bad += 1
     for i, c in mav.items():
@@ -270,6 +272,13 @@ def load_flight(path: str | Path) -> Flight:
     return Flight(Path(path), str(name), reader.metadata, limits, reader.truncated,
                   reader.problem, t_end * 1e-9, drones, ct, team, per, logs, counts, bad,
                   reader.damaged_chunks)
+
+
+def _grid_occupied(message: dict[str, Any]) -> np.ndarray:
+    """World centres (N, 3) of the occupied cells (value 2) of a ``foxglove.VoxelGrid``."""
+    grid, origin, cell = unpack_voxel_grid(message)
+    z, y, x = np.nonzero(grid == OCCUPANCY_OCCUPIED)
+    return origin + (np.column_stack([x, y, z]) + 0.5) * cell
 
 
 def _coverage(rows: list[Any], n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

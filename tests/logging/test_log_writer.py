@@ -148,3 +148,24 @@ def test_open_log_is_readable_after_one_flush_period(tmp_path: Path) -> None:
     assert "fp-flight" in reader.metadata
     log.close()
     assert not LogReader(path).truncated
+
+
+def test_voxel_grid_round_trip_and_bad_shape(tmp_path: Path) -> None:
+    from fp_flight.logging.encode import unpack_voxel_grid
+
+    grid = np.zeros((3, 4, 5), dtype=np.uint8)
+    grid[1, 2, 3] = 2
+    grid[0] = 1
+    path = tmp_path / "g.mcap"
+    with LogWriter(path, validate=True) as log:
+        assert log.voxel_grid("/uav0/map_grid", 7, grid, (1.0, 2.0, 0.5), 0.2)
+        assert not log.voxel_grid("/uav0/map_grid", 8, np.zeros((4, 4)), (0, 0, 0), 0.2)
+    assert log.stats().invalid == 0 and log.stats().dropped_bad == 1
+    (m,) = list(LogReader(path).messages())
+    msg = m.json()
+    assert m.schema == "foxglove.VoxelGrid" and msg["column_count"] == 5
+    assert (msg["row_count"], msg["row_stride"], msg["depth_stride"]) == (4, 5, 20)
+    back, origin, cell = unpack_voxel_grid(msg)
+    np.testing.assert_array_equal(back, grid)
+    np.testing.assert_allclose(origin, (1.0, 2.0, 0.5))
+    np.testing.assert_allclose(cell, 0.2)
