@@ -26,12 +26,13 @@ def binary_entropy(p: np.ndarray | float) -> np.ndarray:
 def info_probability(gains: np.ndarray) -> np.ndarray:
     """P(I | xi) = I(xi) / sum I over the viewpoints; uniform when every gain is zero."""
     gains = np.asarray(gains, dtype=float)
-    total = gains.sum()
     if gains.size == 0:
         return gains.copy()
-    if total <= 0.0:
+    top = gains.max()
+    if top <= 0.0:
         return np.full(gains.shape, 1.0 / gains.size)
-    return gains / total
+    scaled = gains / top  # the sum of huge gains must not overflow
+    return scaled / scaled.sum()
 
 
 def log_gaussian_diag(x: np.ndarray, means: np.ndarray, variances: np.ndarray) -> np.ndarray:

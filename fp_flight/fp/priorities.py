@@ -24,7 +24,8 @@ class Priorities:
         n_components: effective number of mixture components (see ``FrontierPrioritizer``).
         order: (N,) viewpoint indices, best (highest joint) first; ties keep input order.
         means: (K, 3) world-frame (ENU, m) means of the effective components.
-        variances: (K, 3) diagonal covariances of the effective components, m^2.
+        variances: (K, 3) diagonal covariances of the effective components, m^2 (ones for
+            the K-means ablation, whose k_c is the nearest centre).
         weights: (K,) mixture weights alpha_k of the effective components (renormalised).
         labels: (N,) hard cluster of each viewpoint for the K-means ablation, else None.
         positions: (N, 3) the viewpoint positions this result refers to (a copy).

@@ -26,6 +26,7 @@ def test_info_probability_is_gain_over_total():
     np.testing.assert_allclose(info_probability(np.array([1.0, 3.0, 0.0])), [0.25, 0.75, 0.0])
     np.testing.assert_allclose(info_probability(np.zeros(4)), [0.25] * 4)
     assert info_probability(np.zeros(0)).shape == (0,)
+    np.testing.assert_allclose(info_probability(np.array([1e308, 1e308])), [0.5, 0.5])
 
 
 def test_log_gaussian_diag_matches_scipy():
