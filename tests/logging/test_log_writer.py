@@ -161,7 +161,7 @@ def test_voxel_grid_round_trip_and_bad_shape(tmp_path: Path) -> None:
         assert log.voxel_grid("/uav0/map_grid", 7, grid, (1.0, 2.0, 0.5), 0.2)
         assert not log.voxel_grid("/uav0/map_grid", 8, np.zeros((4, 4)), (0, 0, 0), 0.2)
     assert log.stats().invalid == 0 and log.stats().dropped_bad == 1
-    (m,) = list(LogReader(path).messages())
+    (m,) = list(LogReader(path).messages({"/uav0/map_grid"}))
     msg = m.json()
     assert m.schema == "foxglove.VoxelGrid" and msg["column_count"] == 5
     assert (msg["row_count"], msg["row_stride"], msg["depth_stride"]) == (4, 5, 20)
