@@ -89,19 +89,30 @@ _PRIMES = np.array([0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9],
 
 
 def _duplicate_records(p: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """(N,) bool: True for every exact repeat (same t and xyz) of an earlier record."""
+    """(N,) bool: True for every exact repeat (same t and xyz) of an earlier record. Only
+    records that share their time with another are hashed (O(N) for sorted times)."""
     n = p.shape[0]
     dup = np.zeros(n, bool)
     if n < 2:
         return dup
-    bits = np.ascontiguousarray(p).view(np.uint64)
+    order = None if np.all(t[1:] >= t[:-1]) else np.argsort(t, kind="stable")
+    ts = t if order is None else t[order]
+    same_t = ts[1:] == ts[:-1]
+    if not same_t.any():
+        return dup
+    cand = np.zeros(n, bool)
+    cand[1:] |= same_t
+    cand[:-1] |= same_t
+    idx = np.flatnonzero(cand) if order is None else np.sort(order[cand])
+    sub_p, sub_t = p[idx], t[idx]
+    bits = np.ascontiguousarray(sub_p).view(np.uint64)
     with np.errstate(over="ignore"):
-        key = np.ascontiguousarray(t).view(np.uint64) ^ (bits * _PRIMES).sum(1, dtype=np.uint64)
-    order = np.argsort(key, kind="stable")
-    ks = key[order]
-    cand = np.flatnonzero(ks[1:] == ks[:-1])
-    if cand.size:
-        a, b = order[cand], order[cand + 1]  # stable sort: a came first in the input
-        same = (t[a] == t[b]) & np.all(p[a] == p[b], axis=1)
-        dup[b[same]] = True
+        key = np.ascontiguousarray(sub_t).view(np.uint64) ^ (bits * _PRIMES).sum(1, dtype=np.uint64)
+    o = np.argsort(key, kind="stable")
+    ks = key[o]
+    c = np.flatnonzero(ks[1:] == ks[:-1])
+    if c.size:
+        a, b = o[c], o[c + 1]  # stable sort: a came first in the input
+        same = (sub_t[a] == sub_t[b]) & np.all(sub_p[a] == sub_p[b], axis=1)
+        dup[idx[b[same]]] = True
     return dup

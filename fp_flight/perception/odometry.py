@@ -35,6 +35,8 @@ from scipy.spatial import cKDTree
 from fp_flight.perception.filters import FilterCounts, filter_scan
 from fp_flight.perception.scan import Scan
 
+_FIT_TREE_REBUILD = 5  # scans between rebuilds of the fit check's KD-tree of the local map
+
 
 @dataclass(frozen=True)
 class OdometryConfig:
@@ -150,6 +152,8 @@ class LidarOdometry:
         self.last_icp_cpu_ms = 0.0  # CPU time of the KISS-ICP calls of the last accepted scan
         self._recent_fits: list[float] = []
         self._poor_fits_in_a_row = 0
+        self._fit_tree: cKDTree | None = None
+        self._fit_tree_age = 0
         self.n_registered = 0
 
     @property
@@ -249,7 +253,11 @@ class LidarOdometry:
             return None
         sub = source[:: max(1, source.shape[0] // 400)]
         pts = sub @ pose_odom[:3, :3].T + pose_odom[:3, 3]
-        tree = cKDTree(self._kiss.local_map.point_cloud())
+        if self._fit_tree is None or self._fit_tree_age >= _FIT_TREE_REBUILD:
+            self._fit_tree = cKDTree(self._kiss.local_map.point_cloud())
+            self._fit_tree_age = 0
+        self._fit_tree_age += 1
+        tree = self._fit_tree
         dist, _ = tree.query(pts, distance_upper_bound=cfg.inlier_distance)
         frac = float(np.mean(np.isfinite(dist)))
         self.last_inlier_fraction = frac

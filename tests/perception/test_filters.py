@@ -41,3 +41,17 @@ def test_empty_and_malformed_inputs():
     assert len(clean) == 0 and c.total == 4
     clean, c = filter_scan(np.full((3, 3), np.nan), np.zeros(3), 0.3, 10.0)
     assert len(clean) == 0 and c.nonfinite == 3
+
+
+def test_duplicates_found_in_unsorted_times_and_across_the_scan():
+    rng = np.random.default_rng(2)
+    p = rng.uniform(-5, 5, (500, 3))
+    t = rng.uniform(0, 0.1, 500)
+    p[400], t[400] = p[3], t[3]  # a repeat far from its original, times unsorted
+    p[401], t[401] = p[3], t[3]
+    p[402], t[402] = p[5] + [0, 0, 1e-6], t[5]  # same time, different point: kept
+    clean, c = filter_scan(p, t, 0.0, 100.0)
+    assert c.duplicates == 2 and c.kept == 498
+    s = np.argsort(t, kind="stable")
+    _, c_sorted = filter_scan(p[s], t[s], 0.0, 100.0)
+    assert c_sorted.duplicates == 2
