@@ -2,7 +2,8 @@
 
 Per drone and simulated second: setpoint + state + MAVLink tx at 20 Hz, pose + /tf +
 truth pose at 10 Hz, MAVLink rx 30 Hz, one 20k-point scan (x, y, z, t; the default
-``logging.scan_every`` = 10 of a 10 Hz LiDAR), a 30k-point map snapshot every 2 s, map
+``logging.scan_every`` = 10 of a 10 Hz LiDAR), a 30k-point map snapshot (or with
+``--map grid`` a 12 x 250 x 250 voxel grid) every 2 s, map
 stats, FP step, comms, and frontier (300 cubes) / viewpoint (2 x 100 spheres) / target /
 path scene updates at 1 Hz. Scans and maps are fresh random points each time (no
 repeats for zstd to exploit), so sizes are an upper bound for real data. The stream is
@@ -43,7 +44,8 @@ def process_cpu_s() -> float:
     return ru.ru_utime + ru.ru_stime
 
 
-def run(drones: int, seconds: int, out: Path, null: bool = False) -> dict[str, float]:
+def run(drones: int, seconds: int, out: Path, null: bool = False,
+        map_kind: str = "cloud") -> dict[str, float]:
     rng = np.random.default_rng(0)
     scan_t = np.linspace(0, 0.1, 20_000, dtype=np.float32)
     frontier = rng.uniform(0, 50, (300, 3))
@@ -114,9 +116,16 @@ def run(drones: int, seconds: int, out: Path, null: bool = False) -> dict[str, f
                 log.scene(topics.uav(i, "path"), t, [scene.line_strip("path", t, vps[:20])])
                 calls["scene (4 topics, incl. building)"].append(pc() - t0)
                 cpu.append(tt() - c0)
-            if k % 40 == 0:
+            if k % 40 == 0 and map_kind == "cloud":
                 occupied = rng.uniform(0, 50, (30_000, 3)).astype(np.float32)
                 timed("map", log.point_cloud, topics.uav(i, "map"), t, "world", occupied)
+            elif k % 40 == 0:
+                grid = np.ones((12, 250, 250), dtype=np.uint8)    # 50 x 50 x 2.4 m, 0.2 m
+                grid[:, :, : 50 + k % 200] = 0                    # unknown part shrinks
+                trees = rng.integers(0, 250, (400, 2))
+                grid[:, trees[:, 0], trees[:, 1]] = 2
+                timed("map", log.voxel_grid, topics.uav(i, "map_grid"), t, grid, (0, 0, 0.5),
+                      0.2)
     if null:
         return {"process_cpu_s": process_cpu_s() - cpu0}
     t_close = time.perf_counter()
@@ -142,12 +151,15 @@ def main() -> None:
     ap.add_argument("--drones", type=int, default=1)
     ap.add_argument("--seconds", type=int, default=60)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--map", choices=["cloud", "grid"], default="cloud",
+                    help="map snapshots as 30k-point clouds or as 12x250x250 voxel grids")
     args = ap.parse_args()
     runs = []
     with tempfile.TemporaryDirectory() as d:
         for r in range(args.repeat):   # logged and baseline runs side by side
-            res = run(args.drones, args.seconds, Path(d) / f"bench{r}.mcap")
-            base = run(args.drones, args.seconds, Path(d) / "none.mcap", null=True)
+            res = run(args.drones, args.seconds, Path(d) / f"bench{r}.mcap", map_kind=args.map)
+            base = run(args.drones, args.seconds, Path(d) / "none.mcap", null=True,
+                       map_kind=args.map)
             res["baseline_process_cpu_s"] = base["process_cpu_s"]
             res["overhead_pct (process CPU vs baseline)"] = \
                 100 * (res["process_cpu_s"] - base["process_cpu_s"]) / args.seconds
