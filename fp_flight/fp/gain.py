@@ -92,11 +92,16 @@ def _visible(
     sensors: np.ndarray, headings: np.ndarray, blocks: np.ndarray, sensor: SensorModel
 ) -> np.ndarray:
     """(S, B) bool: block centre within range and FoV of each sensor position (S, 3)."""
-    d = blocks[None, :, :] - sensors[:, None, :]
+    d = blocks.astype(np.float32)[None, :, :] - sensors.astype(np.float32)[:, None, :]
     horiz2 = d[..., 0] ** 2 + d[..., 1] ** 2
-    vis = horiz2 + d[..., 2] ** 2 <= sensor.range**2
-    elev = np.arctan2(d[..., 2], np.sqrt(horiz2))
-    vis &= (elev >= np.radians(sensor.fov_v_min)) & (elev <= np.radians(sensor.fov_v_max))
+    dz = d[..., 2]
+    vis = horiz2 + dz**2 <= sensor.range**2
+    # elevation atan2(dz, horiz) within [v_min, v_max], without the arctangent
+    horiz = np.sqrt(horiz2)
+    if sensor.fov_v_min > -90.0:
+        vis &= dz >= np.tan(np.radians(sensor.fov_v_min)) * horiz
+    if sensor.fov_v_max < 90.0:
+        vis &= dz <= np.tan(np.radians(sensor.fov_v_max)) * horiz
     if sensor.fov_h < 360.0:
         az = np.arctan2(d[..., 1], d[..., 0]) - headings[:, None]
         az = (az + np.pi) % (2 * np.pi) - np.pi
