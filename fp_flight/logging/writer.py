@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
+from fp_flight.errors import BadInput
 from fp_flight.logging import topics
 from fp_flight.logging.encode import (
     pack_points,
@@ -100,7 +101,9 @@ class LogWriter:
     bytes of uncompressed messages per zstd chunk (chunks are also closed at every flush).
     ``max_queue`` messages / ``max_queue_bytes`` of point-cloud payload bound the memory
     the queue can take. ``validate``: check every message against its JSON schema
-    (tests; costs CPU) and count failures in ``stats().invalid``.
+    (tests; costs CPU) and count failures in ``stats().invalid``. Raises ``BadInput``
+    (one line) if the file cannot be created; a write error later (disk full) stops
+    logging, is printed once to stderr and kept in ``stats().io_error``; the flight goes on.
     """
 
     def __init__(self, path: str | Path, metadata: Mapping[str, str] | None = None, *,
@@ -110,9 +113,13 @@ class LogWriter:
         if flush_period_s <= 0:
             raise ValueError("flush_period_s must be > 0")
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         self._stats = LogStats()
-        self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        self._cond = threading.Condition()
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        except OSError as err:
+            raise BadInput(f"{self.path}: cannot create the log: {err.strerror or err}") from None
         self._mcap = Writer(self._file, chunk_size=chunk_size,
                             compression=CompressionType.ZSTD)
         self._mcap.start(profile="", library="fp-flight")
@@ -124,7 +131,6 @@ class LogWriter:
         self._flush_period = float(flush_period_s)
         self._max_queue = int(max_queue)
         self._max_bytes = int(max_queue_bytes)
-        self._cond = threading.Condition()
         self._queue: list[_Item] = []
         self._queue_bytes = 0
         self._closing = False
@@ -427,4 +433,7 @@ class LogWriter:
         except OSError as err:
             self._io_failed(err)
         finally:
-            self._file.close()
+            try:
+                self._file.close()
+            except OSError as err:
+                self._io_failed(err)

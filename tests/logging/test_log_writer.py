@@ -169,3 +169,23 @@ def test_voxel_grid_round_trip_and_bad_shape(tmp_path: Path) -> None:
     np.testing.assert_array_equal(back, grid)
     np.testing.assert_allclose(origin, (1.0, 2.0, 0.5))
     np.testing.assert_allclose(cell, 0.2)
+
+
+def test_unwritable_path_is_bad_input_and_disk_full_never_raises(tmp_path: Path,
+                                                                  capfd) -> None:
+    from fp_flight.errors import BadInput
+
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(BadInput, match="cannot create the log"):
+        LogWriter(blocker / "sub" / "log.mcap")
+    if not Path("/dev/full").exists():
+        pytest.skip("no /dev/full")
+    log = LogWriter("/dev/full")              # every flush fails with ENOSPC
+    for k in range(100):
+        log.pose("/uav0/pose", k, (0, 0, 0))
+    stats = log.close()
+    assert "No space left" in stats.io_error
+    assert stats.written == 0 and stats.dropped_per_topic["/uav0/pose"] == 100
+    err = capfd.readouterr().err
+    assert err.count("logging stopped") == 1 and "Traceback" not in err
