@@ -20,7 +20,7 @@ import dataclasses
 import threading
 
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from fp_flight.fp.priorities import Priorities
 from fp_flight.fp.prioritizer import FrontierPrioritizer, check_inputs
@@ -37,6 +37,7 @@ class PrioritizerWorker:
         self.prioritizer = prioritizer
         self.synchronous = synchronous
         self.threads = threads
+        self._pools = ThreadpoolController()  # scanning the loaded libraries costs ~3 ms
         self.submitted = 0
         self.completed = 0
         self.replaced = 0
@@ -99,7 +100,7 @@ class PrioritizerWorker:
     def _execute(self, job: _Job) -> None:
         pos, gains, robot, stamp = job
         try:
-            with threadpool_limits(limits=self.threads):
+            with self._pools.limit(limits=self.threads):
                 pr = self.prioritizer.prioritize(pos, gains, robot)
         except Exception as exc:  # keep serving; the control loop keeps the last result
             self.errors += 1
