@@ -92,3 +92,18 @@ def test_close_stops_the_thread():
     assert not w._thread.is_alive()
     with pytest.raises(RuntimeError, match="closed"):
         w.submit(*scene(10), stamp_ns=0)
+
+
+def test_fits_run_with_pinned_thread_pools():
+    from threadpoolctl import threadpool_info
+
+    seen = []
+
+    class Spy(FrontierPrioritizer):
+        def prioritize(self, positions, gains, robot_position):
+            seen.extend(p["num_threads"] for p in threadpool_info())
+            return super().prioritize(positions, gains, robot_position)
+
+    w = PrioritizerWorker(Spy(), synchronous=True, threads=1)
+    w.submit(*scene(30), stamp_ns=0)
+    assert seen and all(n == 1 for n in seen)
