@@ -161,11 +161,19 @@ def realtime(n: int, seconds: float) -> dict[str, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs")
+    ap.add_argument("--only", choices=["lockstep", "realtime"], default=None)
     args = ap.parse_args()
     sim_s = 30.0 if args.quick else 120.0
     rt_s = 4.0 if args.quick else 10.0
     reps = 1 if args.quick else 3
 
+    if args.only != "realtime":
+        _lockstep_table(sim_s, reps)
+    if args.only != "lockstep":
+        _realtime_table(rt_s)
+
+
+def _lockstep_table(sim_s: float, reps: int) -> None:
     print(f"Lockstep ({sim_s:.0f} simulated s, dt {DT} s, 20 Hz setpoints per vehicle, "
           f"default telemetry; median of {reps})")
     print(f"{'flavor':<10}{'vehicles':>9}{'sim s / wall s':>16}{'sim s / CPU s':>15}"
@@ -180,11 +188,13 @@ def main() -> None:
             print(f"{flavor:<10}{n:>9}{wall:>15.0f}x{cpu:>14.0f}x{parsed:>21.0f}x")
     print(f"(load average while running: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
 
+
+def _realtime_table(rt_s: float) -> None:
     print(f"\nReal time at 1x (px4, UDP, 50 Hz loop, {rt_s:.0f} s each, client streams 20 Hz "
           "setpoints per vehicle)")
     print(f"{'vehicles':>9}{'loop load':>11}{'tick Hz':>9}{'overruns':>10}{'max lag ms':>12}"
           f"{'setpoints/s':>13}")
-    for n in (1, 5, 10, 20, 30, 40):
+    for n in (1, 10, 20, 40, 80, 160):
         r = realtime(n, rt_s)
         print(f"{n:>9}{r['load'] * 100:>10.0f}%{r['tick_hz']:>9.1f}{r['overruns']:>10.0f}"
               f"{r['max_lag_ms']:>12.1f}{r['setpoints_per_s']:>13.0f}")

@@ -205,8 +205,9 @@ class TcpLink:
 
 @dataclass
 class ServerStats:
-    """Loop health: ticks run, ticks that started late by more than a period, the CPU
-    time spent in the loop's work, the worst lag (s) behind the tick schedule."""
+    """Loop health: ticks run, ticks that started late by more than a period, the time
+    spent working (receiving, stepping, sending; not waiting), the worst lag (s) behind
+    the tick schedule."""
 
     ticks: int = 0
     overruns: int = 0
@@ -264,7 +265,9 @@ class Server:
                   + f", speedup {o.speedup:g}")
         while not self._stop.is_set():
             timeout = max(0.0, next_tick - time.monotonic())
-            for key, _ in self.sel.select(timeout):
+            events = self.sel.select(timeout)
+            r0 = time.perf_counter()
+            for key, _ in events:
                 link, kind = key.data
                 if kind == "udp":
                     link.readable()
@@ -272,6 +275,7 @@ class Server:
                     link.accept()
                 else:
                     link.client_readable(key.fileobj)
+            self.stats.busy_s += time.perf_counter() - r0
             now_wall = time.monotonic()
             if now_wall < next_tick:
                 continue

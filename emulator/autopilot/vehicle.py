@@ -326,6 +326,8 @@ class Vehicle:
             self.takeoff_alt = 0.0
         if b == "land":
             self.land_xy = (s.pos[0], s.pos[1])
+        if b == "takeoff" and self.takeoff_alt <= 0.0:
+            self.takeoff_alt = self.params["MIS_TAKEOFF_ALT"]
         if b == "rtl":
             self.rtl_phase = "climb"
         if old.name != spec.name:
@@ -339,6 +341,8 @@ class Vehicle:
         self._landed_since_ns = now
         self.hold_pos = list(self.state.pos)
         self.hold_yaw = self.state.yaw
+        if self.mode.behaviour == "takeoff" and self.takeoff_alt <= 0.0:
+            self.takeoff_alt = self.params["MIS_TAKEOFF_ALT"]
         self.event("arm", "armed")
 
     def disarm(self, cause: str) -> None:

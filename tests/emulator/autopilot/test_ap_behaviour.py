@@ -286,3 +286,16 @@ def test_wind_is_rejected_by_position_hold(lockstep):
     gcs.run(20)
     err = math.dist(v.state.pos, hold)
     assert 0.01 < err < 1.0  # pushed, but held
+
+
+def test_px4_takeoff_mode_then_arm_climbs_to_mis_takeoff_alt(lockstep):
+    v, gcs = lockstep("px4", params={"MIS_TAKEOFF_ALT": 4.0})
+    assert gcs.set_mode("AUTO.TAKEOFF") == M.MAV_RESULT_ACCEPTED
+    gcs.run(0.5)
+    assert v.landed and v.mode.name == "AUTO.TAKEOFF"
+    assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    assert gcs.run(10, until=lambda: v.mode.name == "AUTO.LOITER")
+    assert -v.state.pos[2] == pytest.approx(4.0, abs=0.1)
+    ext = gcs.of_type("EXTENDED_SYS_STATE")
+    assert M.MAV_LANDED_STATE_TAKEOFF in {m.landed_state for m in ext}
+    assert ext[-1].landed_state == M.MAV_LANDED_STATE_IN_AIR
