@@ -63,8 +63,10 @@ def flight_section(f: Flight, s: dict[str, Any]) -> str:
                    f"separation {f.limits.min_separation} m ({f.limits.source})"],
         ["coverage", f"{s['coverage_final']} ({s['coverage_source']}); "
                      f"{f.limits.coverage_target:.0%} at {s['time_to_target_s']} s"],
-        ["overlaps", s["overlaps"]], ["min separation (m)",
-                                      f"{s['min_separation_m']} at {s['min_separation_t_s']} s"],
+        ["overlaps", s["overlaps"]],
+        ["min separation (m)", f"{s['min_separation_m']} at {s['min_separation_t_s']} s"
+         + (f"; below the {f.limits.min_separation} m limit for "
+            f"{s['separation_below_limit_s']} s" if s["separation_below_limit_s"] else "")],
         ["ground truth", "yes" if s["has_truth"] else "no (real flight)"],
         ["messages", f"{s['messages']} ({s['unparsed_messages']} unparsed; writer dropped "
                      f"{s['writer_dropped']}, sanitised {s['writer_sanitised']})"],
