@@ -296,6 +296,7 @@ def test_px4_takeoff_mode_then_arm_climbs_to_mis_takeoff_alt(lockstep):
     assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
     assert gcs.run(10, until=lambda: v.mode.name == "AUTO.LOITER")
     assert -v.state.pos[2] == pytest.approx(4.0, abs=0.1)
+    gcs.run(1.1)  # EXTENDED_SYS_STATE streams at 1 Hz
     ext = gcs.of_type("EXTENDED_SYS_STATE")
     assert M.MAV_LANDED_STATE_TAKEOFF in {m.landed_state for m in ext}
     assert ext[-1].landed_state == M.MAV_LANDED_STATE_IN_AIR
