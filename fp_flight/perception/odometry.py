@@ -26,15 +26,15 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import open3d as o3d
 from kiss_icp.config import KISSConfig
 from kiss_icp.kiss_icp import KissICP
-from kiss_icp.voxelization import voxel_down_sample
 from scipy.spatial import cKDTree
 
 from fp_flight.perception.filters import FilterCounts, filter_scan
 from fp_flight.perception.scan import Scan
 
+_FLAT_CELL = 0.5  # m, cell of the horizontal-surface test
+_FLAT_SPREAD = 0.2  # m, vertical spread below which a cell of points is a horizontal surface
 _FIT_TREE_REBUILD = 5  # scans between rebuilds of the fit check's KD-tree of the local map
 
 
@@ -231,20 +231,20 @@ class LidarOdometry:
 
     def _thin_horizontal(self, source: np.ndarray, prediction: np.ndarray) -> np.ndarray:
         """Thin points on horizontal surfaces (ground, floors) to one per
-        ``horizontal_thinning`` metres. Point-to-point ICP on a densely sampled flat ground
-        resists sliding along it and, with ground points outnumbering trunks 5:1, freezes
-        the horizontal estimate; a few ground points still pin height, roll and pitch."""
+        ``horizontal_thinning`` metre square cell. Point-to-point ICP on a densely sampled
+        flat ground resists sliding along it and, with ground points outnumbering trunks
+        5:1, freezes the horizontal estimate; a few ground points still pin height, roll and
+        pitch. A point is on a horizontal surface when the points of its ``_FLAT_CELL``
+        square cell (gravity-aligned with the predicted attitude) span less than
+        ``_FLAT_SPREAD`` m vertically."""
         cell = self.config.horizontal_thinning
         if cell <= 0 or source.shape[0] < 10:
             return source
-        up = (self.T_world_start @ prediction)[:3, :3].T @ np.array([0.0, 0.0, 1.0])
-        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(source))
-        pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(8))
-        flat = np.abs(np.asarray(pcd.normals) @ up) > 0.95
-        if not flat.any():
-            return source
-        kept = voxel_down_sample(source[flat], cell)
-        return np.vstack([source[~flat], kept])
+        q = source @ (self.T_world_start @ prediction)[:3, :3].T
+        flat = _cell_spread(q, _FLAT_CELL) < _FLAT_SPREAD
+        ij = np.floor(q[flat, :2] / cell).astype(np.int64)
+        _, pick = np.unique(ij[:, 0] * 2_000_003 + ij[:, 1], return_index=True)
+        return np.vstack([source[~flat], source[flat][pick]])
 
     def _poor_fit(self, source: np.ndarray, pose_odom: np.ndarray) -> str | None:
         """The fit check on (up to 400) source points; see :class:`OdometryConfig`."""
@@ -303,6 +303,17 @@ class LidarOdometry:
             np.zeros((0, 3)),
             counts,
         )
+
+
+def _cell_spread(q: np.ndarray, cell: float) -> np.ndarray:
+    """(N,) vertical extent (m) of the points sharing each point's ``cell`` x-y square."""
+    ij = np.floor(q[:, :2] / cell).astype(np.int64)
+    _, inv = np.unique(ij[:, 0] * 2_000_003 + ij[:, 1], return_inverse=True)
+    zmax = np.full(inv.max() + 1, -np.inf)
+    zmin = np.full(inv.max() + 1, np.inf)
+    np.maximum.at(zmax, inv, q[:, 2])
+    np.minimum.at(zmin, inv, q[:, 2])
+    return (zmax - zmin)[inv]
 
 
 def sensor_pose_from_body(T_world_body: np.ndarray, T_body_sensor: np.ndarray) -> np.ndarray:
