@@ -9,8 +9,8 @@ every call), the DP-GMM fast setting (adaptive bound, warm starts) and the K-mea
 same sequence of viewpoint sets, which evolves like a growing map: per call 5 % of the
 viewpoints go, 5 % new ones appear near the blobs, all move by 5 cm, and half-way a new blob
 appears. The paper setting runs until ``--paper-budget`` seconds per N are spent (at least
-one call): at N = 5000 that is one cold fit. The settings take turns call by call, so the
-load of a busy machine hits them alike. All fits run on one thread (threadpoolctl).
+one call): at N = 5000 that is one cold fit. The fast setting and K-means take turns call
+by call, so the load of a busy machine hits them alike. All fits run on one thread.
 
 Part 2: routed information gain for N = 500 viewpoints on a synthetic, partially explored
 50 m x 50 m x 2 m forest (0.2 m voxels): the one Dijkstra (0.4 m blocks) plus the gains.
@@ -92,10 +92,13 @@ def prioritize_table(sizes: list[int], reps: int, paper_budget: float) -> None:
             probe.prioritize(x, g, robot)
         k = probe.max_components_seen
         fast = FrontierPrioritizer(seed=0)
-        lat = run_interleaved(
-            {"paper": FrontierPrioritizer.paper(seed=0), "fast": fast,
-             "kmeans": FrontierPrioritizer("kmeans", n_clusters=k, seed=0)},
-            robot, seq, budgets={"paper": paper_budget})
+        # the paper setting alone (its big allocations would slow the next call down), then
+        # the fast setting and K-means taking turns
+        lat = run_interleaved({"paper": FrontierPrioritizer.paper(seed=0)}, robot, seq,
+                              budgets={"paper": paper_budget})
+        lat |= run_interleaved(
+            {"fast": fast, "kmeans": FrontierPrioritizer("kmeans", n_clusters=k, seed=0)},
+            robot, seq, budgets={})
         ratio = np.median(lat["fast"]) / np.median(lat["kmeans"])
         paired = np.median(lat["fast"] / lat["kmeans"])  # adjacent calls: alike load
         print(f"{n:5d} | {k:3d} | {fmt(lat['paper'])} | {fmt(lat['fast'])} | "
