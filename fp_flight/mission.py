@@ -116,7 +116,10 @@ class SensorConfig(_Section):
     """The exploration sensor, as the emulator models it and the agent assumes it.
 
     ``lidar``: Livox Mid-360-like (360 deg horizontal, ``fov_v_min``..``fov_v_max``
-    vertical, non-repetitive pattern). ``depth``: a depth camera ``fov_h`` x ``fov_v``.
+    vertical, non-repetitive pattern). The default FoV, -52..+7 deg, is a Mid-360 mounted
+    upside down (points published in the body-aligned frame): upright (-7..+52) at 1.5 m
+    with a 10 m range it never sees the ground and scan matching loses height.
+    ``depth``: a depth camera ``fov_h`` x ``fov_v``.
     ``range`` is the maximum range (m); ``axis_range`` optionally limits it per body axis
     (x, y, z), as the paper's flights did. ``mount_pitch`` tilts the sensor down (deg) so
     that the ground stays in view and height stays observable.
@@ -129,8 +132,8 @@ class SensorConfig(_Section):
     rate: float = Field(10.0, gt=0)
     points: int = Field(20_000, ge=100)
     fov_h: float = Field(360.0, gt=0, le=360)
-    fov_v_min: float = -7.0
-    fov_v_max: float = 52.0
+    fov_v_min: float = -52.0
+    fov_v_max: float = 7.0
     mount_pitch: float = 0.0
     width: int = Field(160, ge=8, description="depth camera image width, px")
     height: int = Field(120, ge=8, description="depth camera image height, px")

@@ -1,0 +1,288 @@
+"""Mission harness: a world, N emulated autopilots and N fp_flight agents.
+
+The only module that joins ``emulator`` and ``fp_flight`` (through fp_flight's public
+API). Lockstep by default: one process steps the whole fleet on a simulated clock at the
+setpoint rate, every agent talks real MAVLink bytes to its autopilot through an in-memory
+pipe, and the same seed gives the same summary numbers. ``--realtime`` runs every agent as
+a separate ``fp-flight fly`` process against ``fp-emulator serve``-style sockets.
+
+Outputs ``DIR/<name>.mcap`` and ``DIR/<name>.summary.json``; the exit code is 0 when the
+success criterion held, 1 when it did not, 2 for bad input.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from emulator.autopilot import Vehicle, VehicleConfig
+from emulator.clock import SimClock
+from emulator.sensors import Lidar, LidarConfig
+from emulator.world import World, make_world
+from fp_flight.agent import Agent, pose_matrix
+from fp_flight.logging import LogWriter, mission_message, run_metadata, topics, yaw_quat
+from fp_flight.mission import Mission, load_mission
+from fp_flight.perception.scan import Scan
+from fp_flight.perception.scan_source import QueueScanSource
+from fp_flight.vehicle import LinkConfig, PipeTransport, VehicleLink
+
+NS = 1_000_000_000
+
+
+@dataclass
+class MissionSummary:
+    """What a run achieved; written as ``<name>.summary.json``."""
+
+    mission: str
+    seed: int
+    success: bool
+    reason: str
+    sim_time_s: float
+    wall_time_s: float
+    speed_x: float
+    coverage: float
+    time_to_target_s: float | None
+    coverage_curve: list[tuple[float, float]] = field(default_factory=list)
+    path_length_m: list[float] = field(default_factory=list)
+    max_speed_cmd: float = 0.0
+    max_accel_cmd: float = 0.0
+    collisions: int = 0
+    fp_latency_ms_median: float | None = None
+    fp_latency_ms_p95: float | None = None
+    log: str = ""
+
+
+def build_world(mission: Mission) -> World:
+    """The emulator world the mission names."""
+    w = mission.world
+    return make_world(
+        kind=w.kind, density=w.density, size=w.size, seed=w.seed + mission.seed,
+        branches=w.branches, mesh=w.mesh, bounds=w.bounds(),
+    )
+
+
+def _battery_params(mission: Mission) -> dict[str, float]:
+    """A pack that outlasts the mission's time limit by half (the emulator drains it at
+    hover current): exploration time, not battery size, is what missions measure."""
+    mah = max(5000.0, 18.0 * mission.success.time_limit * 1.5 / 3.6)
+    key = "BAT1_CAPACITY" if mission.team.flavor == "px4" else "BATT_CAPACITY"
+    return {key: float(round(mah))}
+
+
+class _Drone:
+    """One emulated vehicle, its LiDAR and its agent, joined by real MAVLink bytes."""
+
+    def __init__(self, mission: Mission, i: int, world: World, clock: SimClock,
+                 log: LogWriter) -> None:
+        start = mission.team.start_poses()[i]
+        self.id = i
+        self.vehicle = Vehicle(
+            VehicleConfig(flavor=mission.team.flavor, system_id=i + 1,
+                          home_enu=(start.x, start.y, start.z), home_yaw_deg=start.yaw,
+                          seed=mission.seed * 100 + i, params=_battery_params(mission)),
+            clock,
+        )
+        radius = mission.team.drone_radius
+        self.vehicle.set_collision_check(lambda p: bool(world.collides(p, radius)))
+        ours, self.pipe = PipeTransport.pair()
+        s = mission.sensor
+        self.lidar = Lidar(
+            LidarConfig(points=s.points, rate=s.rate, range=s.range, min_range=s.min_range,
+                        fov_v=(s.fov_v_min, s.fov_v_max), mount_pitch_deg=s.mount_pitch,
+                        axis_range=s.axis_range, noise=s.noise, dropout=s.dropout,
+                        seed=mission.seed * 1000 + i),
+            world.scene,
+        )
+        self.scans = QueueScanSource()
+        lim = mission.limits
+        link = VehicleLink(ours, clock, LinkConfig(
+            start_enu=(start.x, start.y, start.z), start_yaw_deg=start.yaw,
+            takeoff_altitude=mission.team.takeoff_altitude,
+            speed_limits=(lim.v_max, lim.a_max, lim.vz_max)))
+        self.agent = Agent(mission, i, link, self.scans, clock, log)
+        self.scan_start_pose = self.sensor_pose()
+        self.scan_start_ns = 0
+
+    def sensor_pose(self) -> np.ndarray:
+        """World-from-sensor pose of the LiDAR, from the vehicle's true state."""
+        t = self.vehicle.truth
+        return self.lidar.sensor_pose(pose_matrix(np.asarray(t.position_enu), t.yaw_deg))
+
+    def pump(self) -> None:
+        """Carry MAVLink bytes both ways between the autopilot and the agent's link."""
+        data = self.pipe.recv()
+        if data:
+            self.vehicle.receive(data)
+        out = self.vehicle.outgoing()
+        if out:
+            self.pipe.send(out)
+
+    def scan(self, now_ns: int) -> Scan:
+        """The sweep that ran from the previous scan time to ``now_ns``."""
+        end_pose = self.sensor_pose()
+        points, times = self.lidar.scan(self.scan_start_pose, end_pose)
+        scan = Scan(self.scan_start_ns, points, times, sensor_id=self.id)
+        self.scan_start_pose, self.scan_start_ns = end_pose, now_ns
+        return scan
+
+
+def run_mission(mission: Mission, out_dir: Path, progress: bool = True,
+                mission_text: str = "") -> MissionSummary:
+    """Run a mission in lockstep and write ``<name>.mcap`` and ``<name>.summary.json``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    log_path = out_dir / f"{mission.name}.mcap"
+    world = build_world(mission)
+    truth = world.ground_truth(mission.map.voxel)
+    clock = SimClock()
+    log = LogWriter(log_path, metadata=run_metadata(mission, mission_text, mode="lockstep"))
+    log.message(topics.MISSION, 0, mission_message(mission))
+    drones = [_Drone(mission, i, world, clock, log) for i in range(mission.team.count)]
+    dt_ns = int(NS / mission.limits.setpoint_rate)
+    scan_ns = int(NS / mission.sensor.rate)
+    next_scan, next_truth = scan_ns, 0
+    limit_ns = int(mission.success.time_limit * NS)
+    curve: list[tuple[float, float]] = []
+    t_target: float | None = None
+    coverage = 0.0
+    reason = "time limit"
+    bar = _Progress(mission, progress)
+    wall0 = time.perf_counter()
+    try:
+        while clock.now_ns() < limit_ns:
+            clock.advance(dt_ns)
+            now = clock.now_ns()
+            for d in drones:
+                d.vehicle.step(dt_ns / NS)
+                d.pump()
+            if now >= next_scan:
+                next_scan += scan_ns
+                for d in drones:
+                    d.scans.push(d.scan(now))
+            for d in drones:
+                d.agent.step()
+                d.pump()
+            if now >= next_truth:
+                next_truth += NS
+                coverage = _log_truth(log, now, drones, truth)
+                curve.append((now / NS, coverage))
+                bar.update(now, coverage)
+                if coverage >= mission.success.coverage:
+                    t_target, reason = now / NS, "coverage reached"
+                    break
+                if any(d.vehicle.truth.crashed for d in drones):
+                    reason = "collision"
+                    break
+                if all(d.agent.status.exploring_done for d in drones):
+                    reason = "nothing reachable left to explore"
+                    break
+    finally:
+        bar.close()
+        log.close()
+    wall = time.perf_counter() - wall0
+    summary = _summarise(mission, drones, clock.now_ns() / NS, wall, coverage, t_target,
+                         reason, curve, log_path)
+    (out_dir / f"{mission.name}.summary.json").write_text(json.dumps(asdict(summary), indent=2))
+    return summary
+
+
+def _log_truth(log: LogWriter, now: int, drones: list[_Drone], truth) -> float:
+    """Log ground-truth poses and coverage; return the team's coverage (0..1)."""
+    per = []
+    for d in drones:
+        t = d.vehicle.truth
+        log.pose(topics.truth_pose(d.id), now, t.position_enu,
+                 yaw_quat(np.radians(t.yaw_deg)))
+        per.append(d.agent.map.known_centers(*d.agent.bounds))
+    team = float(truth.coverage(np.concatenate(per)))
+    log.message(topics.TRUTH_COVERAGE, now, {
+        "team": team, "per_drone": [float(truth.coverage(k)) for k in per]})
+    return team
+
+
+def _summarise(mission: Mission, drones: list[_Drone], sim_s: float, wall_s: float,
+               coverage: float, t_target: float | None, reason: str,
+               curve: list[tuple[float, float]], log_path: Path) -> MissionSummary:
+    crashed = sum(int(d.vehicle.truth.crashed) for d in drones)
+    fp_lat = [x for d in drones for x in d.agent.status.fp_latency_ms]
+    return MissionSummary(
+        mission=mission.name, seed=mission.seed,
+        success=t_target is not None and crashed == 0,
+        reason=reason, sim_time_s=sim_s, wall_time_s=wall_s,
+        speed_x=sim_s / max(wall_s, 1e-9), coverage=coverage,
+        time_to_target_s=t_target, coverage_curve=curve,
+        path_length_m=[d.agent.status.path_length for d in drones],
+        max_speed_cmd=max(d.agent.status.max_speed_cmd for d in drones),
+        max_accel_cmd=max(d.agent.status.max_accel_cmd for d in drones),
+        collisions=crashed,
+        fp_latency_ms_median=float(np.median(fp_lat)) if fp_lat else None,
+        fp_latency_ms_p95=float(np.percentile(fp_lat, 95)) if fp_lat else None,
+        log=str(log_path),
+    )
+
+
+class _Progress:
+    """A progress bar in simulated seconds with coverage and speed vs real time."""
+
+    def __init__(self, mission: Mission, enabled: bool) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=round(mission.success.time_limit), unit="sim s",
+                        disable=not enabled, file=sys.stderr, dynamic_ncols=True,
+                        bar_format="{desc} {percentage:3.0f}%|{bar}| {n:.0f}/{total} sim s "
+                                   "[{elapsed}] {postfix}")
+        self.bar.set_description_str(mission.name)
+        self.wall0 = time.perf_counter()
+
+    def update(self, now_ns: int, coverage: float) -> None:
+        t = now_ns / NS
+        self.bar.n = round(t)
+        speed = t / max(time.perf_counter() - self.wall0, 1e-9)
+        self.bar.set_postfix_str(f"coverage {coverage * 100:.1f}%, {speed:.1f}x real time")
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def print_summary(s: MissionSummary) -> None:
+    """One screen for a human at the end of a run."""
+    tt = f"{s.time_to_target_s:.1f} s" if s.time_to_target_s is not None else "not reached"
+    lat = (f"{s.fp_latency_ms_median:.1f} / {s.fp_latency_ms_p95:.1f} ms"
+           if s.fp_latency_ms_median is not None else "n/a")
+    lines = [
+        f"mission   {s.mission} (seed {s.seed})",
+        f"result    {'SUCCESS' if s.success else 'FAILED'}: {s.reason}",
+        f"coverage  {s.coverage * 100:.1f} %   time to target: {tt}",
+        f"time      {s.sim_time_s:.1f} sim s in {s.wall_time_s:.1f} wall s ({s.speed_x:.1f}x)",
+        f"path      {', '.join(f'{p:.1f} m' for p in s.path_length_m)}",
+        f"limits    max commanded speed {s.max_speed_cmd:.2f} m/s, collisions {s.collisions}",
+        f"FP        latency median / p95 {lat}",
+        f"log       {s.log}",
+    ]
+    print("\n".join(lines))
+
+
+def run_cli(args) -> int:
+    """``fp-emulator run``: load, run, summarise; exit 0/1 (2 comes from MissionError)."""
+    overrides = list(args.overrides)
+    if args.seed is not None:
+        overrides.append(f"seed={args.seed}")
+    mission = load_mission(args.mission, overrides)
+    text = Path(args.mission).read_text(encoding="utf-8")
+    if args.realtime:
+        from emulator.realtime import run_realtime
+
+        summary = run_realtime(mission, Path(args.out), progress=not args.quiet)
+    else:
+        summary = run_mission(mission, Path(args.out), progress=not args.quiet,
+                              mission_text=text)
+    print_summary(summary)
+    return 0 if summary.success else 1
+
+
+__all__ = ["MissionSummary", "run_mission", "run_cli", "print_summary", "build_world"]
+

@@ -1,0 +1,368 @@
+"""The onboard loop of one drone: scans -> odometry -> map -> frontiers -> viewpoints and
+gains -> Frontier Prioritization -> planner -> path -> limited setpoints -> MAVLink.
+
+:class:`Agent` is steppable: ``step()`` runs one control tick (at the mission's setpoint
+rate, >= 20 Hz). Perception runs per scan inside the tick. Planning (viewpoints, routed
+gains, prioritisation, target choice, path) runs every ``planner.replan_period`` seconds
+on a snapshot of the map (frontiers and a dense crop taken in the tick): inline in
+lockstep runs (deterministic), or on a worker thread in real flights
+(``background=True``), so the control loop keeps streaming setpoints while a fit runs.
+
+Frames: world ENU (metres) throughout; the vehicle link converts to the autopilot's NED.
+The plan lives in the map's frame (the odometry estimate); setpoints are shifted by the
+difference between the autopilot's position and the odometry estimate before they are
+limited, so the autopilot flies the map's path even when the two estimates drift apart.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from fp_flight.agent_log import AgentLog
+from fp_flight.clock import NS_PER_S, Clock
+from fp_flight.control.limiter import Geofence, SetpointLimiter
+from fp_flight.control.paths import DenseCrop, crop_of, plan_path
+from fp_flight.control.setpoint import Setpoint
+from fp_flight.control.trajectory import Trajectory
+from fp_flight.fp import (
+    FrontierPrioritizer,
+    Priorities,
+    SensorModel,
+    Viewpoints,
+    generate_viewpoints,
+    information_gain,
+)
+from fp_flight.mission import Mission
+from fp_flight.perception import FrontierTracker, LidarOdometry, OdometryConfig, VoxelMap
+from fp_flight.perception.scan import Scan
+from fp_flight.perception.scan_source import ScanSource
+from fp_flight.planners.greedy import GreedyWeights, choose_target, greedy_scores
+from fp_flight.vehicle import Phase, VehicleLink
+
+__all__ = ["Agent", "AgentStatus", "Plan", "mount_transform", "pose_matrix"]
+
+NO_TARGET_DONE_S = 5.0
+"""A drone with no reachable viewpoint for this long (s) has finished exploring."""
+
+
+def pose_matrix(position: np.ndarray, yaw_deg: float, pitch_deg: float = 0.0) -> np.ndarray:
+    """World-from-body 4x4 transform from a position (m), ENU yaw (deg, from +x, CCW) and a
+    nose-down pitch (deg)."""
+    cy, sy = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    cp, sp = math.cos(math.radians(pitch_deg)), math.sin(math.radians(pitch_deg))
+    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    t = np.eye(4)
+    t[:3, :3] = rz @ ry
+    t[:3, 3] = position
+    return t
+
+
+def mount_transform(mount_pitch_deg: float) -> np.ndarray:
+    """Body-from-sensor transform of the LiDAR: at the body origin, pitched nose down."""
+    return pose_matrix(np.zeros(3), 0.0, mount_pitch_deg)
+
+
+@dataclass
+class AgentStatus:
+    """What the agent knows of itself, for logs, summaries and peers."""
+
+    position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    yaw_deg: float = 0.0
+    phase: str = Phase.CONNECTING.value
+    n_frontiers: int = 0
+    n_viewpoints: int = 0
+    target: np.ndarray | None = None
+    exploring_done: bool = False
+    scans: int = 0
+    odometry_failures: int = 0
+    plans: int = 0
+    plan_latency_ms: list[float] = field(default_factory=list)
+    fp_latency_ms: list[float] = field(default_factory=list)
+    max_speed_cmd: float = 0.0
+    max_accel_cmd: float = 0.0
+    path_length: float = 0.0
+
+
+@dataclass
+class _Snapshot:
+    """What planning reads, taken in the control tick (the map is not shared across threads)."""
+
+    stamp_ns: int
+    position: np.ndarray
+    frontiers: np.ndarray
+    directions: np.ndarray
+    crop: DenseCrop
+
+
+@dataclass
+class Plan:
+    """The outcome of one planning round (world frame)."""
+
+    stamp_ns: int
+    position: np.ndarray
+    frontiers: np.ndarray
+    viewpoints: Viewpoints | None
+    gains: np.ndarray
+    distances: np.ndarray
+    scores: np.ndarray
+    priorities: Priorities | None
+    best: int | None
+    target: np.ndarray | None
+    target_yaw_deg: float
+    path: np.ndarray | None
+    latency_ms: float
+
+
+class Agent:
+    """One drone's onboard loop (see the module docstring).
+
+    ``log`` is an :class:`~fp_flight.logging.LogWriter` (or None); everything the agent
+    does is logged through :class:`~fp_flight.agent_log.AgentLog`.
+    """
+
+    def __init__(
+        self,
+        mission: Mission,
+        drone_id: int,
+        link: VehicleLink,
+        scans: ScanSource,
+        clock: Clock,
+        log: object | None = None,
+        background: bool = False,
+    ) -> None:
+        self.mission = mission
+        self.id = drone_id
+        self.link = link
+        self.scans = scans
+        self.clock = clock
+        self.background = background
+        start = mission.team.start_poses()[drone_id]
+        self.start_position = np.array([start.x, start.y, start.z], dtype=float)
+        lo, hi = (np.asarray(b, dtype=float) for b in mission.world.bounds())
+        self.bounds = (lo, hi)
+        self.clearance = mission.team.drone_radius + mission.limits.safety_margin
+        self.T_body_sensor = mount_transform(mission.sensor.mount_pitch)
+        self.map = VoxelMap(voxel=mission.map.voxel, bounds=(lo, hi))
+        self.frontiers = FrontierTracker(self.map, (lo, hi))
+        self.odometry = LidarOdometry(
+            OdometryConfig(max_range=mission.sensor.range, min_range=mission.sensor.min_range,
+                           voxel_size=mission.map.icp_voxel,
+                           scan_period_s=1.0 / mission.sensor.rate),
+            pose_matrix(self.start_position, start.yaw) @ self.T_body_sensor,
+        )
+        self.sensor_model = SensorModel.from_mission(mission.sensor)
+        p = mission.planner
+        self.prioritizer = FrontierPrioritizer(
+            clustering=p.clustering, max_components=p.max_components, seed=mission.seed + drone_id
+        )
+        self.weights = GreedyWeights(p.lambda_fp, p.lambda_m, p.lambda_d)
+        self.limiter = SetpointLimiter(
+            mission.limits, Geofence.from_bounds(lo, hi, mission.limits.geofence_margin)
+        )
+        self.status = AgentStatus(position=self.start_position.copy(), yaw_deg=start.yaw)
+        self.log = (AgentLog(log, drone_id, mission, clock, self.T_body_sensor)
+                    if log is not None else None)
+        if self.log is not None:
+            link.on_message = self.log.mavlink
+            link.on_event = self.log.link_event
+        self._pose = pose_matrix(self.start_position, start.yaw)
+        self._plan: Plan | None = None
+        self._trajectory: Trajectory | None = None
+        self._next_plan_ns = 0
+        self._no_target_since: int | None = None
+        self._was_ready = False
+        self._started = False
+        self._last_truthful: np.ndarray | None = None
+        self._worker: threading.Thread | None = None
+        self._done_plan: Plan | None = None
+        self._lock = threading.Lock()
+
+    # ------------------------------------------------------------------ loop
+    def step(self) -> None:
+        """One control tick: read the vehicle and the scans, plan when due, send a setpoint."""
+        now = self.clock.now_ns()
+        self.link.update()
+        if not self._started:
+            self.link.start()
+            self._started = True
+        for scan in self.scans.poll():
+            self._perceive(scan)
+        self._track_distance()
+        ready = self.link.phase == Phase.READY
+        if ready and not self._was_ready:
+            st = self.link.state
+            self.limiter.reset(st.position, st.yaw_deg, now)
+            self._next_plan_ns = now
+        self._was_ready = ready
+        if ready:
+            self._maybe_plan(now)
+            self._control(now)
+        self.status.phase = self.link.phase.value
+        if self.log is not None:
+            self.log.tick(now, self)
+
+    def finish(self) -> None:
+        """End the flight: land (or RTL, per the link's config) and stop commanding."""
+        self.link.finish()
+        if self._worker is not None:
+            self._worker.join(timeout=5.0)
+
+    @property
+    def position(self) -> np.ndarray:
+        """Estimated body position, world frame (m)."""
+        return self._pose[:3, 3].copy()
+
+    @property
+    def plan(self) -> Plan | None:
+        """The plan being flown."""
+        return self._plan
+
+    # ------------------------------------------------------------ perception
+    def _perceive(self, scan: Scan) -> None:
+        self.status.scans += 1
+        res = self.odometry.register(scan)
+        if self.log is not None:
+            self.log.scan(scan, res)
+        if not res.ok:
+            self.status.odometry_failures += 1
+            if self.log is not None:
+                self.log.event(scan.stamp_ns, "warning", f"odometry rejected a scan: {res.reason}")
+            return
+        self._pose = res.pose_world @ np.linalg.inv(self.T_body_sensor)
+        self.map.integrate(res.origin_world, res.points_world, self.mission.sensor.range)
+        self.status.position = self.position
+        fwd = self._pose[:3, 0]
+        self.status.yaw_deg = math.degrees(math.atan2(fwd[1], fwd[0]))
+
+    def _track_distance(self) -> None:
+        p = np.asarray(self.link.state.position, dtype=float)
+        if self._last_truthful is not None and not self.link.state.landed:
+            self.status.path_length += float(np.linalg.norm(p - self._last_truthful))
+        self._last_truthful = p
+
+    # --------------------------------------------------------------- planning
+    def _snapshot(self, now: int) -> _Snapshot:
+        frontiers, directions = self.frontiers.update()
+        position = self.position
+        lo, hi = self.bounds
+        margin = self.clearance + 2 * self.map.voxel
+        lo, hi = np.minimum(lo, position - margin), np.maximum(hi, position + margin)
+        return _Snapshot(now, position, frontiers.copy(), directions.copy(),
+                         crop_of(self.map, lo, hi))
+
+    def _maybe_plan(self, now: int) -> None:
+        if self.background:
+            with self._lock:
+                done, self._done_plan = self._done_plan, None
+            if done is not None:
+                self._adopt(done)
+            busy = self._worker is not None and self._worker.is_alive()
+            if now >= self._next_plan_ns and not busy:
+                self._next_plan_ns = now + int(self.mission.planner.replan_period * NS_PER_S)
+                snap = self._snapshot(now)
+                self._worker = threading.Thread(target=self._plan_beside, args=(snap,),
+                                                name=f"uav{self.id}-planner", daemon=True)
+                self._worker.start()
+            return
+        if now >= self._next_plan_ns:
+            self._next_plan_ns = now + int(self.mission.planner.replan_period * NS_PER_S)
+            self._adopt(self._compute_plan(self._snapshot(now)))
+
+    def _plan_beside(self, snap: _Snapshot) -> None:
+        with threadpool_limits(limits=1):
+            plan = self._compute_plan(snap)
+        with self._lock:
+            self._done_plan = plan
+
+    def _compute_plan(self, snap: _Snapshot) -> Plan:
+        t0 = time.perf_counter()
+        mp, lim = self.mission.planner, self.mission.limits
+        vps = generate_viewpoints(snap.crop, snap.frontiers, snap.directions, self.clearance,
+                                  self.bounds)
+        n = len(vps.positions)
+        empty = np.zeros(0)
+        if n == 0:
+            return Plan(snap.stamp_ns, snap.position, snap.frontiers, vps, empty, empty, empty,
+                        None, None, None, 0.0, None, (time.perf_counter() - t0) * 1e3)
+        g = information_gain(snap.crop, snap.position, vps, self.sensor_model, self.clearance,
+                             allow_unknown=lim.fly_unknown)
+        priorities = None
+        if mp.fp:
+            priorities = self.prioritizer.prioritize(vps.positions, g.gains, snap.position)
+            scores = greedy_scores(g.distances, priorities=priorities.joint, weights=self.weights)
+        else:
+            scores = greedy_scores(g.distances, gains=g.gains, weights=self.weights)
+        scores = np.where(g.gains > 0, scores, -np.inf)
+        current = self._plan.target if self._plan is not None else None
+        best = choose_target(scores, vps.positions, current, self.weights)
+        target = path = None
+        yaw = 0.0
+        if best is not None:
+            target = vps.positions[best]
+            yaw = math.degrees(float(vps.yaws[best]))
+            path = plan_path(snap.crop, snap.position, target, self.clearance,
+                             allow_unknown=lim.fly_unknown, coarsen=2)
+        return Plan(snap.stamp_ns, snap.position, snap.frontiers, vps, g.gains, g.distances,
+                    scores, priorities, best, target, yaw, path,
+                    (time.perf_counter() - t0) * 1e3)
+
+    def _adopt(self, plan: Plan) -> None:
+        self._plan = plan
+        st = self.status
+        st.plans += 1
+        st.plan_latency_ms.append(plan.latency_ms)
+        if plan.priorities is not None:
+            st.fp_latency_ms.append(plan.priorities.latency_ms)
+        st.n_frontiers = len(plan.frontiers)
+        st.n_viewpoints = 0 if plan.viewpoints is None else len(plan.viewpoints.positions)
+        st.target = plan.target
+        if self.log is not None:
+            self.log.plan(self.clock.now_ns(), plan)
+        if plan.target is None or plan.path is None:
+            self._trajectory = None
+            if self._no_target_since is None:
+                self._no_target_since = plan.stamp_ns
+            idle_s = (plan.stamp_ns - self._no_target_since) / NS_PER_S
+            st.exploring_done = idle_s >= NO_TARGET_DONE_S
+            return
+        self._no_target_since = None
+        st.exploring_done = False
+        last = self.limiter.last
+        start_v = None if last is None else np.asarray(last.velocity)
+        path = plan.path.copy()
+        path[0] = self.position  # the drone moved while the plan was computed
+        self._trajectory = Trajectory.along(
+            path, start_time_ns=self.clock.now_ns(), limits=self.mission.limits,
+            start_yaw_deg=self.status.yaw_deg, end_yaw_deg=plan.target_yaw_deg,
+            start_velocity=start_v,
+        )
+
+    # ---------------------------------------------------------------- control
+    def _control(self, now: int) -> None:
+        if self._trajectory is not None:
+            sp = self._trajectory.sample(now)
+        else:
+            sp = Setpoint(now, self.position, np.zeros(3), self.status.yaw_deg)
+        # fly the map's path in the autopilot's frame (see the module docstring)
+        offset = np.asarray(self.link.state.position, dtype=float) - self.position
+        if not np.all(np.isfinite(offset)) or np.linalg.norm(offset) > 5.0:
+            offset = np.zeros(3)
+        sp = Setpoint(sp.t_ns, sp.position + offset, sp.velocity, sp.yaw_deg)
+        previous = self.limiter.last
+        out = self.limiter.apply(sp)
+        v = np.asarray(out.velocity, dtype=float)
+        self.status.max_speed_cmd = max(self.status.max_speed_cmd, float(np.linalg.norm(v)))
+        if previous is not None and out.t_ns > previous.t_ns:
+            dt = (out.t_ns - previous.t_ns) / NS_PER_S
+            acc = float(np.linalg.norm(v - np.asarray(previous.velocity)) / dt)
+            self.status.max_accel_cmd = max(self.status.max_accel_cmd, acc)
+        self.link.send_setpoint(out)
+        if self.log is not None:
+            self.log.setpoint(out)

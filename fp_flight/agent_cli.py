@@ -1,0 +1,72 @@
+"""``fp-flight fly``: the onboard agent alone, as deployed on a companion computer.
+
+Connects to one autopilot (PX4 or ArduPilot, detected from its heartbeat), reads scans
+from a scan source, explores with the mission's planner, and lands when nothing reachable
+is left to explore, when the mission's time limit passes, or on Ctrl-C / SIGTERM. The
+control loop runs at the mission's setpoint rate on the wall clock; planning runs on a
+worker thread beside it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import time
+from pathlib import Path
+
+from fp_flight.agent import Agent
+from fp_flight.clock import MonotonicClock
+from fp_flight.errors import BadInput
+from fp_flight.logging import LogWriter
+from fp_flight.mission import load_mission
+from fp_flight.perception.scan_source import open_scan_source
+from fp_flight.vehicle import LinkConfig, VehicleLink, open_transport
+
+
+def fly(args: argparse.Namespace) -> int:
+    """Run the agent until done; exit 0 when it explored everything reachable, else 1."""
+    mission = load_mission(args.mission, args.overrides)
+    if not 0 <= args.id < mission.team.count:
+        raise BadInput(f"--id {args.id}: the mission has drones 0..{mission.team.count - 1}")
+    start = mission.team.start_poses()[args.id]
+    clock = MonotonicClock()
+    transport = open_transport(args.connect)
+    scans = open_scan_source(args.lidar)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    log = LogWriter(out / f"{mission.name}-uav{args.id}.mcap",
+                    metadata={"mission": mission.model_dump_json(), "seed": str(mission.seed),
+                              "drone": str(args.id), "connect": args.connect})
+    link = VehicleLink(transport, clock, LinkConfig(
+        start_enu=(start.x, start.y, start.z), start_yaw_deg=start.yaw,
+        takeoff_altitude=mission.team.takeoff_altitude))
+    agent = Agent(mission, args.id, link, scans, clock, log, background=True)
+
+    stop = {"now": False}
+
+    def _stop(*_: object) -> None:
+        stop["now"] = True
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    period = 1.0 / mission.limits.setpoint_rate
+    limit_ns = int(mission.success.time_limit * 1e9)
+    finishing = False
+    next_tick = time.monotonic()
+    try:
+        while True:
+            agent.step()
+            phase = agent.link.state.phase
+            if not finishing and (stop["now"] or agent.status.exploring_done
+                                  or clock.now_ns() > limit_ns):
+                agent.finish()
+                finishing = True
+            if finishing and phase in ("DONE", "PILOT"):
+                break
+            next_tick += period
+            time.sleep(max(0.0, next_tick - time.monotonic()))
+    finally:
+        scans.close()
+        transport.close()
+        log.close()
+    return 0 if agent.status.exploring_done else 1

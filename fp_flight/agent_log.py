@@ -1,0 +1,164 @@
+"""What one agent writes to the MCAP log, on the topics of :mod:`fp_flight.logging.topics`.
+
+Rates: state and setpoint every control tick; pose and ``/tf`` per scan; the scan itself
+every ``logging.scan_every``-th scan; map snapshot (``/uav{i}/map_grid``) and map stats
+every ``logging.map_period`` s; frontiers, viewpoints, target, path and FP internals per
+plan; a soft-clustering frame every 5th FP plan; MAVLink both ways when
+``logging.mavlink``. All positions world ENU metres; yaw in the log is radians.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from fp_flight.clock import Clock
+from fp_flight.logging import LogWriter, messages, scene, topics, yaw_quat
+from fp_flight.mission import Mission
+from fp_flight.perception import FREE, OCCUPIED
+from fp_flight.perception.scan import Scan
+
+if TYPE_CHECKING:
+    from fp_flight.agent import Agent, Plan
+    from fp_flight.control.limiter import LimitedSetpoint
+    from fp_flight.perception import OdometryResult
+    from fp_flight.vehicle import LinkEvent
+
+NS = 1_000_000_000
+RESPONSIBILITY_EVERY = 5
+MAX_SCENE_POINTS = 3000
+
+
+class AgentLog:
+    """Logs one agent's activity through a shared :class:`LogWriter`."""
+
+    def __init__(self, writer: LogWriter, drone_id: int, mission: Mission, clock: Clock,
+                 body_from_sensor: np.ndarray) -> None:
+        self.w = writer
+        self.clock = clock
+        self.body_from_sensor = body_from_sensor
+        self.i = drone_id
+        self.cfg = mission.logging
+        lo, hi = mission.world.bounds()
+        self.lo, self.hi = np.asarray(lo, float), np.asarray(hi, float)
+        self.volume_voxels = float(np.prod(np.floor((self.hi - self.lo) / mission.map.voxel)))
+        self._next_map_ns = 0
+        self._scans = 0
+        self._fp_plans = 0
+        self._mount_sent = False
+
+    def topic(self, leaf: str) -> str:
+        return topics.uav(self.i, leaf)
+
+    # ----------------------------------------------------------------- ticks
+    def tick(self, now: int, agent: Agent) -> None:
+        st = agent.link.state
+        self.w.message(self.topic("state"), now, messages.state(
+            st.position, st.velocity, math.radians(st.yaw_deg), st.mode, st.armed, st.landed,
+            st.in_control))
+        if now >= self._next_map_ns:
+            self._next_map_ns = now + int(self.cfg.map_period * NS)
+            self.map_snapshot(now, agent)
+
+    def setpoint(self, sp: LimitedSetpoint) -> None:
+        self.w.message(self.topic("setpoint"), sp.t_ns, messages.setpoint(
+            sp.position, sp.velocity, math.radians(sp.yaw_deg), sp.limited))
+
+    def scan(self, scan: Scan, res: OdometryResult) -> None:
+        t = scan.stamp_ns
+        if not self._mount_sent:
+            self._mount_sent = True
+            m = self.body_from_sensor
+            self.w.transform(t, topics.body_frame(self.i), topics.lidar_frame(self.i),
+                             m[:3, 3], _quat(m[:3, :3]))
+        if res.ok:
+            body = res.pose_world @ np.linalg.inv(self.body_from_sensor)
+            q = _quat(body[:3, :3])
+            self.w.pose(self.topic("pose"), t, body[:3, 3], q)
+            self.w.transform(t, "world", topics.body_frame(self.i), body[:3, 3], q)
+        self._scans += 1
+        if self.cfg.scan_every and self._scans % self.cfg.scan_every == 0:
+            self.w.point_cloud(self.topic("scan"), t, topics.lidar_frame(self.i), scan.points,
+                               channels={"t": scan.times})
+
+    def map_snapshot(self, now: int, agent: Agent) -> None:
+        m = agent.map
+        known = m.known_centers(self.lo, self.hi)
+        occupied = m.occupied_centers(self.lo, self.hi)
+        n_known, n_occ = len(known), len(occupied)
+        self.w.message(self.topic("map_stats"), now, messages.map_stats(
+            n_known, n_known - n_occ, n_occ, agent.status.n_frontiers,
+            min(1.0, n_known / max(self.volume_voxels, 1.0))))
+        origin, states = m.dense(self.lo, self.hi)
+        # VoxelGrid cells: 0 unknown, 1 free, 2 occupied, indexed [z, y, x]
+        grid = np.select([states == FREE, states == OCCUPIED], [1, 2], 0).astype(np.uint8)
+        corner = np.asarray(origin, float) - 0.5 * m.voxel  # dense() gives voxel 0's centre
+        self.w.voxel_grid(self.topic("map_grid"), now,
+                          np.ascontiguousarray(grid.transpose(2, 1, 0)), corner, m.voxel)
+
+    # ------------------------------------------------------------------ plans
+    def plan(self, now: int, plan: Plan) -> None:
+        t = now
+        if len(plan.frontiers):
+            f = _thin(plan.frontiers)
+            self.w.scene(self.topic("frontiers"), t,
+                         [scene.cubes("frontiers", t, f, 0.2, (1.0, 0.6, 0.0, 0.6))],
+                         delete_all=True)
+        vps = plan.viewpoints
+        if vps is not None and len(vps.positions):
+            value = plan.priorities.joint if plan.priorities is not None else plan.gains
+            ents = [scene.spheres("priority", t, vps.positions, 0.25, scene.ramp(value))]
+            if plan.priorities is not None and len(plan.priorities.weights):
+                labels = np.argmax(plan.priorities.responsibilities, axis=1)
+                ents.append(scene.spheres("cluster", t, vps.positions + [0, 0, 0.3], 0.2,
+                                          scene.cluster_colors(labels)))
+            self.w.scene(self.topic("viewpoints"), t, ents, delete_all=True)
+        if plan.target is not None:
+            q = yaw_quat(math.radians(plan.target_yaw_deg))
+            self.w.scene(self.topic("target"), t, [
+                scene.spheres("target", t, plan.target[None], 0.5, (1.0, 0.0, 0.0, 1.0)),
+                scene.arrow("heading", t, plan.target, q)], delete_all=True)
+        if plan.path is not None:
+            self.w.scene(self.topic("path"), t, [scene.line_strip("path", t, plan.path)],
+                         delete_all=True)
+        pr = plan.priorities
+        if pr is not None:
+            best = -1 if plan.best is None else int(plan.best)
+            joint_best = float(pr.joint[best]) if best >= 0 else 0.0
+            self.w.message(self.topic("fp"), t, messages.fp_step(
+                len(pr.joint), pr.means, pr.weights, pr.component, pr.latency_ms, best,
+                joint_best))
+            self._fp_plans += 1
+            if self._fp_plans % RESPONSIBILITY_EVERY == 1 and len(pr.weights):
+                self.w.message(self.topic("fp/responsibility"), t, messages.responsibility(
+                    pr.positions, pr.responsibilities, pr.means, pr.weights))
+
+    # ------------------------------------------------------------ vehicle link
+    def mavlink(self, direction: str, msg: Any) -> None:
+        if not self.cfg.mavlink:
+            return
+        try:
+            body = messages.mavlink(msg)
+        except Exception:  # a message pymavlink cannot dict-ify is not worth a crash
+            return
+        self.w.message(self.topic(f"mavlink/{direction}"), self.clock.now_ns(), body)
+
+    def link_event(self, ev: LinkEvent) -> None:
+        self.w.text(ev.t_ns, ev.level, f"uav{self.i}", ev.text, drone=self.i)
+
+    def event(self, t_ns: int, level: str, text: str) -> None:
+        self.w.text(t_ns, level, f"uav{self.i}", text, drone=self.i)
+
+
+def _thin(points: np.ndarray) -> np.ndarray:
+    """At most ``MAX_SCENE_POINTS`` rows (every k-th), to keep scene messages small."""
+    k = max(1, len(points) // MAX_SCENE_POINTS)
+    return points[::k]
+
+
+def _quat(r: np.ndarray) -> np.ndarray:
+    """Quaternion (x, y, z, w) of a 3x3 rotation matrix."""
+    return Rotation.from_matrix(r).as_quat()
