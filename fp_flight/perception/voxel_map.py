@@ -241,8 +241,10 @@ class VoxelMap:
         dropped and counted. Each voxel is updated at most once per call (for max ranges up
         to ~40 m at 0.2 m voxels; beyond that the scan is carved in parts)."""
         t0 = time.perf_counter()
-        o = np.asarray(origin_world, np.float64).reshape(3)
-        pts = np.asarray(points_world, np.float64).reshape(-1, 3)
+        o = _as_points(origin_world, "origin_world").reshape(-1)
+        pts = _as_points(points_world, "points_world")
+        if o.shape != (3,):
+            raise ValueError(f"origin_world must be (3,), got {np.shape(origin_world)}")
         n_rays = pts.shape[0]
         if not np.all(np.isfinite(o)) or not np.isfinite(max_range) or max_range <= 0:
             return IntegrateStats(n_rays, 0, 0, n_rays, 0, 0, 0, _ms(t0))
@@ -315,7 +317,7 @@ class VoxelMap:
 
     # ------------------------------------------------------------------ queries
     def _voxel_index(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        p = np.asarray(points, np.float64).reshape(-1, 3)
+        p = _as_points(points, "points")
         finite = np.all(np.isfinite(p), 1) & np.all(np.abs(p) < MAX_BLOCK_COORD * self.voxel, 1)
         idx = np.floor(np.where(finite[:, None], p, 0.0) / self.voxel).astype(np.int64)
         return idx, finite
@@ -474,6 +476,16 @@ class VoxelMap:
             layer.local_version[slots] = self.version
         self._refuse(np.unique(np.concatenate([u[1] for u in updates])))
         return sum(int(u[1].size) for u in updates)
+
+
+def _as_points(points: np.ndarray, name: str) -> np.ndarray:
+    """(N, 3) float64 from (N, 3) or (3,) input; raises ValueError for any other shape."""
+    p = np.asarray(points, np.float64)
+    if p.ndim == 1 and p.shape[0] == 3:
+        return p.reshape(1, 3)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"{name} must be (N, 3), got {p.shape}")
+    return p
 
 
 def _ms(t0: float) -> float:

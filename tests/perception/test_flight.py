@@ -153,3 +153,26 @@ def test_divergence_and_bad_scans_are_rejected_not_mapped():
     assert np.linalg.norm(out[-1].pose_world[:3, 3] - gt[:3, 3]) < 0.1  # recovered
     with pytest.raises(ValueError):
         LidarOdometry(OdometryConfig(), np.full((4, 4), np.nan))
+
+
+def test_pitched_mount_keeps_height_through_the_extrinsic():
+    """A Mid-360 in its default FoV (-7..52 deg) pitched 30 deg nose down sees the ground;
+    odometry runs in the sensor frame and body poses come back through the extrinsic."""
+    w = make_forest("sparse", size=(20.0, 20.0), seed=0)
+    start = np.array([1.0, 9.5])
+    lidar = Lidar(LidarConfig(points=20_000, mount_pitch_deg=30.0), w.scene)
+    bs = lidar.body_from_sensor
+    assert not np.allclose(bs, np.eye(4))
+    odo = LidarOdometry(OdometryConfig(), sensor_pose_from_body(body_path(start, PERIOD / 2), bs))
+    for k in range(60):
+        t = k * PERIOD
+        pts, times = lidar.scan(
+            lidar.sensor_pose(body_path(start, t)), lidar.sensor_pose(body_path(start, t + PERIOD))
+        )
+        res = odo.register(Scan(int(t * 1e9), pts, times))
+        assert res.ok, res.reason
+    body = body_pose_from_sensor(res.pose_world, bs)
+    gt = body_path(start, 59 * PERIOD + PERIOD / 2)
+    assert np.linalg.norm(body[:3, 3] - gt[:3, 3]) < 0.1
+    assert abs(body[2, 3] - gt[2, 3]) < 0.05
+    assert np.allclose(body[:3, :3], gt[:3, :3], atol=0.03)  # level body, not the sensor tilt

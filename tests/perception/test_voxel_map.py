@@ -145,3 +145,16 @@ def test_long_rays_in_all_directions_are_carved_in_parts():
     assert np.all(m.query(ends) == OCCUPIED)
     assert np.all(m.query(o + (ends - o) * 0.5) == FREE)
     assert m.nbytes() < 50e6
+
+
+def test_wrong_shapes_give_clear_errors():
+    m = VoxelMap(V)
+    with pytest.raises(ValueError, match="points_world"):
+        m.integrate(np.zeros(3), np.zeros((6, 2)), 10.0)
+    with pytest.raises(ValueError, match="origin_world"):
+        m.integrate(np.zeros(2), np.zeros((6, 3)), 10.0)
+    with pytest.raises(ValueError, match="points"):
+        m.query(np.zeros((4, 2)))
+    assert m.query(np.array([0.1, 0.1, 0.1])).shape == (1,)
+    with pytest.raises(ValueError):
+        VoxelMap(0.0)
