@@ -268,7 +268,8 @@ def _terminate(v: Vehicle, c: Cmd) -> int:
 
 def _set_interval(v: Vehicle, c: Cmd) -> int:
     mid, us = c.p[0], c.p[1]
-    if not (math.isfinite(mid) and math.isfinite(us)) or int(mid) not in v.telemetry.builders:
+    if not (math.isfinite(mid) and math.isfinite(us)) or int(mid) not in v.telemetry.builders \
+            or not (us in (-1.0, 0.0) or 0.0 < us <= 2**31 - 1):
         v.counters.out_of_range += 1
         return DENIED
     v.streams.set_interval_us(int(mid), us)
@@ -276,7 +277,8 @@ def _set_interval(v: Vehicle, c: Cmd) -> int:
 
 
 def _get_interval(v: Vehicle, c: Cmd) -> int:
-    if not math.isfinite(c.p[0]):
+    if not (math.isfinite(c.p[0]) and 0 <= c.p[0] <= 65535):
+        v.counters.out_of_range += 1
         return DENIED
     mid = int(c.p[0])
     v.send(M.MAVLink_message_interval_message(mid, v.streams.interval_us(mid)))
@@ -346,7 +348,12 @@ def run_command(v: Vehicle, c: Cmd) -> None:
         v.counters.commands_unsupported += 1
         result = UNSUPPORTED
     else:
-        out = fn(v, c)
+        try:
+            out = fn(v, c)
+        except Exception as err:  # noqa: BLE001 - still ACK, count, and keep serving
+            v.counters.handler_errors += 1
+            v.event("error", f"command {c.command}: {err!r}")
+            out = FAILED
         result, after = out if isinstance(out, tuple) else (out, None)
     v.send(M.MAVLink_command_ack_message(c.command, result, 0, 0, c.src[0], c.src[1]))
     if after is not None:

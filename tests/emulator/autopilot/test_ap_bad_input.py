@@ -157,3 +157,82 @@ def test_a_failing_world_hook_does_not_stop_the_vehicle(lockstep):
     assert gcs.run(5, until=lambda: v.truth.position_enu[2] > 2.0)
     assert v.counters.handler_errors > 0 and not v.crashed
     assert len(v.pop_events()) <= 1000
+
+
+@pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
+def test_every_command_with_hostile_params_is_acked(lockstep, flavor):
+    from emulator.autopilot.commands import _COMMANDS
+    v, gcs = lockstep(flavor)
+    rng = random.Random(5)
+    vals = [math.nan, math.inf, -math.inf, 0.0, 1.0, -1.0, 1e30, 21196.0, 6.0, 4.0, 148.0]
+    sent = 0
+    for cmd in list(_COMMANDS) + [31000, 0]:
+        for _ in range(40):
+            p = [rng.choice(vals) for _ in range(7)]
+            gcs.mav.command_long_send(1, 1, cmd, 0, *p)
+            sent += 1
+        gcs.tick()
+    acks = gcs.of_type("COMMAND_ACK")
+    assert len(acks) == sent
+    assert v.counters.handler_errors == 0 and v.counters.tx_errors == 0
+    assert all(math.isfinite(x) for x in (*v.state.pos, *v.state.vel, v.state.yaw))
+
+
+def test_random_setpoints_in_flight_keep_the_state_finite(lockstep):
+    v, gcs = lockstep("px4")
+    gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    gcs.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+    gcs.run(4)
+    rng = random.Random(9)
+
+    def hostile():
+        vals = [math.nan, math.inf, 0.0, 5.0, -5.0, 1e6, 50.0]
+        gcs.setpoint(rng.randrange(4096), pos=[rng.choice(vals) for _ in range(3)],
+                     vel=[rng.choice(vals) for _ in range(3)],
+                     acc=[rng.choice(vals) for _ in range(3)], yaw=rng.choice(vals),
+                     yaw_rate=rng.choice(vals), frame=rng.choice([1, 7, 8, 9, 0, 12]))
+    gcs.run(1.2, each=hostile)
+    gcs.set_mode("OFFBOARD")
+    gcs.run(10, each=hostile)
+    assert v.counters.handler_errors == 0 and v.counters.out_of_range > 0
+    assert all(math.isfinite(x) for x in (*v.state.pos, *v.state.vel, v.state.yaw))
+    assert math.hypot(v.state.vel[0], v.state.vel[1]) <= v.params["MPC_XY_VEL_MAX"] * 1.06
+
+
+def _random_field(rng: random.Random, t: str, n: int):
+    if t == "char":
+        return bytes(rng.randrange(32, 127) for _ in range(rng.randrange(0, n + 1)))
+
+    def one():
+        if t in ("float", "double"):
+            return rng.choice([math.nan, math.inf, -1e30, 0.0, 1.0, -1.0, 3.5])
+        bits = int("".join(ch for ch in t if ch.isdigit()))
+        lo, hi = (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1) if t.startswith("int") else \
+            (0, 2**bits - 1)
+        return rng.choice([lo, hi, 0, 1, rng.randint(lo, hi)])
+    return [one() for _ in range(n)] if n > 1 else one()
+
+
+@pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
+def test_every_handled_message_with_random_fields(lockstep, flavor):
+    """Well-formed frames with hostile field values, for every message type we handle."""
+    from emulator.autopilot.vehicle import _HANDLERS
+    v, gcs = lockstep(flavor)
+    rng = random.Random(2)
+    sent = 0
+    for mid in _HANDLERS:
+        cls = M.mavlink_map[mid]
+        for _ in range(60):
+            lengths = [cls.array_lengths[cls.ordered_fieldnames.index(f)]
+                       for f in cls.fieldnames]  # array_lengths is in wire order
+            msg = cls(*[_random_field(rng, t, n) for t, n in
+                        zip(cls.fieldtypes, lengths, strict=True)])
+            for field in ("target_system", "target_component"):
+                if hasattr(msg, field) and rng.random() < 0.8:
+                    setattr(msg, field, 1)
+            gcs.mav.send(msg)
+            sent += 1
+        gcs.tick()
+    assert v.counters.rx_messages == sent
+    assert v.counters.handler_errors == 0 and v.counters.tx_errors == 0
+    assert all(math.isfinite(x) for x in (*v.state.pos, *v.state.vel))
