@@ -1,9 +1,10 @@
 """A Livox Mid-360-like LiDAR emulated by ray casting with Open3D.
 
-Pattern: 360 deg horizontal, ``fov_v`` vertical (default -7..+52 deg), ``points`` rays
-per sweep at ``rate`` Hz. Ray ``j`` of sweep ``n`` fires at ``t_j = j / (points * rate)``
-seconds after the sweep start, at azimuth ``2 pi (j / points + n phi)`` (phi the golden
-ratio, so every sweep is rotated) and an elevation whose sine is uniform over the FoV
+Pattern: ``fov_h`` horizontal (default 360 deg), ``fov_v`` vertical (default -7..+52
+deg), ``points`` rays per sweep at ``rate`` Hz. Ray ``j`` of sweep ``n`` fires at
+``t_j = j / (points * rate)`` seconds after the sweep start, at azimuth
+``fov_h * (frac(j / points + n phi) - 1/2)`` (phi the golden ratio, so every sweep is
+rotated; 0 = the sensor's x axis) and an elevation whose sine is uniform over the FoV
 (equal density per solid angle) drawn from the golden-ratio Kronecker sequence of the
 global ray index ``n * points + j``. The pattern never repeats and fills the FoV in
 over time, like the Mid-360's rosette.
@@ -56,6 +57,7 @@ class LidarConfig:
     range: float = 10.0
     min_range: float = 0.3
     fov_v: tuple[float, float] = (-7.0, 52.0)
+    fov_h: float = 360.0
     mount_pitch_deg: float = 0.0
     mount_roll_deg: float = 0.0
     axis_range: tuple[float, float, float] | None = None
@@ -74,6 +76,8 @@ class LidarConfig:
             raise ValueError(f"LidarConfig: fov_v needs -90 <= lo < hi <= 90, got {self.fov_v}")
         if not (0.0 <= self.dropout < 1.0 and self.noise >= 0.0):
             raise ValueError("LidarConfig: 0 <= dropout < 1 and noise >= 0 required")
+        if not 0.0 < self.fov_h <= 360.0:
+            raise ValueError(f"LidarConfig: fov_h must lie in (0, 360] deg, got {self.fov_h}")
         if self.axis_range is not None and (
             len(self.axis_range) != 3 or any(not a > 0 for a in self.axis_range)
         ):
@@ -112,7 +116,7 @@ class Lidar:
         sweep (see the module doc)."""
         c = self.config
         j = np.arange(c.points, dtype=np.float64)
-        az = 2.0 * np.pi * np.mod(j / c.points + sweep * GOLDEN, 1.0)
+        az = np.radians(c.fov_h) * (np.mod(j / c.points + sweep * GOLDEN, 1.0) - 0.5)
         u = np.mod((sweep * c.points + j) * GOLDEN + 0.5 * GOLDEN, 1.0)
         s_lo, s_hi = np.sin(np.radians(c.fov_v))
         sin_el = s_lo + u * (s_hi - s_lo)

@@ -27,28 +27,48 @@ GROUND_MARGIN = 15.0
 R_MIN, R_MAX, R_MEAN, R_SD = 0.10, 0.30, 0.18, 0.05
 
 
+class _HardCore:
+    """Trunks placed so far, bucketed in a grid of cells at least as wide as the largest
+    possible centre distance that can still conflict (2 * R_MAX + MIN_GAP)."""
+
+    CELL = 2 * R_MAX + MIN_GAP
+
+    def __init__(self) -> None:
+        self.trunks: list[tuple[float, float, float]] = []
+        self._cells: dict[tuple[int, int], list[int]] = {}
+
+    def fits(self, x: float, y: float, r: float) -> bool:
+        cx, cy = int(np.floor(x / self.CELL)), int(np.floor(y / self.CELL))
+        for i in (cx - 1, cx, cx + 1):
+            for j in (cy - 1, cy, cy + 1):
+                for k in self._cells.get((i, j), ()):
+                    ox, oy, orad = self.trunks[k]
+                    if np.hypot(ox - x, oy - y) < orad + r + MIN_GAP:
+                        return False
+        return True
+
+    def add(self, x: float, y: float, r: float) -> None:
+        key = (int(np.floor(x / self.CELL)), int(np.floor(y / self.CELL)))
+        self._cells.setdefault(key, []).append(len(self.trunks))
+        self.trunks.append((x, y, r))
+
+
 def _place(
     rng: np.random.Generator,
     region_lo: np.ndarray,
     region_hi: np.ndarray,
     count: int,
-    placed: list[np.ndarray],
-) -> list[np.ndarray]:
-    """Add ``count`` trunks (x, y, r) uniformly in the region, hard-core against
-    ``placed`` and each other; gives up on a trunk after many failed tries."""
-    new: list[np.ndarray] = []
-    existing = np.array(placed).reshape(-1, 3)
+    placed: _HardCore,
+) -> None:
+    """Add ``count`` trunks uniformly in the region, hard-core against those placed;
+    a trunk that finds no room in 200 tries is skipped."""
     for _ in range(count):
-        for _try in range(200):
-            xy = rng.uniform(region_lo, region_hi)
-            r = float(np.clip(rng.normal(R_MEAN, R_SD), R_MIN, R_MAX))
-            others = np.vstack([existing, np.array(new).reshape(-1, 3)])
-            if len(others) == 0 or np.all(
-                np.hypot(others[:, 0] - xy[0], others[:, 1] - xy[1]) >= others[:, 2] + r + MIN_GAP
-            ):
-                new.append(np.array([xy[0], xy[1], r]))
+        xy = rng.uniform(region_lo, region_hi, (200, 2))
+        r = np.clip(rng.normal(R_MEAN, R_SD, 200), R_MIN, R_MAX)
+        for k in range(200):
+            if placed.fits(xy[k, 0], xy[k, 1], r[k]):
+                placed.add(float(xy[k, 0]), float(xy[k, 1]), float(r[k]))
                 break
-    return new
 
 
 def _regions(
@@ -107,12 +127,11 @@ def make_forest(
         raise WorldError(f"forest size must be positive, got {size!r}")
     if bounds is None:
         bounds = ((0.0, 0.0, 0.5), (sx, sy, 2.5))
-    placed: list[np.ndarray] = []
+    placed = _HardCore()
     rng = np.random.default_rng([seed, 2])
     for lo, hi, rho in forest_regions(density, (sx, sy), seed):
-        area = float(np.prod(hi - lo))
-        placed += _place(rng, lo, hi, int(round(rho * area)), placed)
-    trunks = np.array(placed).reshape(-1, 3)
+        _place(rng, lo, hi, int(round(rho * float(np.prod(hi - lo)))), placed)
+    trunks = np.array(placed.trunks).reshape(-1, 3)
     heights = rng.uniform(6.0, 12.0, len(trunks))
     # trunks start just below the ground top so no sliver of air shows at their feet
     obstacles = vertical_cylinders(trunks[:, :2], trunks[:, 2], -0.05, heights)

@@ -65,6 +65,14 @@ def test_range_and_vertical_fov_are_honoured(hall: World) -> None:
     assert np.histogram(az, bins=12, range=(-180, 180))[0].min() > 0  # 360 deg around
 
 
+def test_horizontal_fov_limit(hall: World) -> None:
+    pts, _ = Lidar(LidarConfig(noise=0.0, fov_h=70.0), hall.scene).scan(pose_matrix(9, 18, 1.5))
+    az = np.degrees(np.arctan2(pts[:, 1], pts[:, 0]))
+    assert len(pts) > 10_000
+    assert az.min() >= -35.0 - 1e-3 and az.max() <= 35.0 + 1e-3
+    assert az.min() < -34.0 and az.max() > 34.0
+
+
 def test_per_axis_range_limit(hall: World) -> None:
     cfg = LidarConfig(noise=0.0, range=30.0, axis_range=(3.0, float("inf"), float("inf")))
     pts, _ = Lidar(cfg, hall.scene).scan(pose_matrix(9.0, 18.0, 1.5))
