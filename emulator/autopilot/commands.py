@@ -302,17 +302,17 @@ def _request_message(v: Vehicle, c: Cmd) -> int | tuple[int, object]:
 
 
 def _send_built(v: Vehicle, build) -> None:
-    msg = build()
-    if msg is not None:
-        v.send(msg)
+    fields = build()
+    if fields is not None:
+        v.send_fields(*fields)
 
 
 def _autopilot_caps(v: Vehicle, c: Cmd) -> tuple[int, object]:
-    return ACCEPTED, lambda: v.send(v.telemetry.autopilot_version())
+    return ACCEPTED, lambda: v.send_fields(*v.telemetry.autopilot_version())
 
 
 def _home(v: Vehicle, c: Cmd) -> tuple[int, object]:
-    return ACCEPTED, lambda: v.send(v.telemetry.home_position())
+    return ACCEPTED, lambda: v.send_fields(*v.telemetry.home_position())
 
 
 def _mission_start(v: Vehicle, c: Cmd) -> int:

@@ -80,3 +80,49 @@ def pack_unsigned(msg: mavlink.MAVLink_message, seq: int, system_id: int,
 
     msg._pack = frame
     return msg.pack(None)
+
+
+class FieldPacker:
+    """Unsigned MAVLink 2 frames of one message type straight from its field values (in
+    the constructor's order, trailing extension fields optional), skipping pymavlink's
+    message objects; byte-identical to ``MAVLink.send`` of ``cls(*values)``."""
+
+    def __init__(self, cls: type) -> None:
+        self.cls = cls
+        self.msg_id: int = cls.id
+        self.crc_extra = bytes((cls.crc_extra,))
+        self.struct = cls.unpacker
+        decl = list(cls.fieldnames)
+        lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
+        types = dict(zip(decl, cls.fieldtypes, strict=True))
+        self.plan = [(decl.index(name), lengths[name] if types[name] != "char" else 0)
+                     for name in cls.ordered_fieldnames]
+        self.defaults = [b"" if types[n] == "char" else [0] * lengths[n] if lengths[n] > 1
+                         else 0 for n in decl]
+        self.n_fields = len(decl)
+
+    def frame(self, values: tuple, seq: int, system_id: int, component_id: int) -> bytes:
+        if len(values) < self.n_fields:
+            values = tuple(values) + tuple(self.defaults[len(values):])
+        flat: list = []
+        for i, n in self.plan:
+            if n > 1:
+                flat.extend(values[i])
+            else:
+                flat.append(values[i])
+        body = self.struct.pack(*flat).rstrip(b"\x00") or b"\x00"
+        mid = self.msg_id
+        data = _V2_HEADER.pack(0xFD, len(body), 0, 0, seq, system_id, component_id,
+                               mid & 0xFFFF, mid >> 16) + body
+        return data + _CRC.pack(_crc16(data[1:] + self.crc_extra))
+
+
+_PACKERS: dict[type, FieldPacker] = {}
+
+
+def field_packer(cls: type) -> FieldPacker:
+    """The cached FieldPacker of a pymavlink message class."""
+    p = _PACKERS.get(cls)
+    if p is None:
+        p = _PACKERS[cls] = FieldPacker(cls)
+    return p

@@ -46,12 +46,16 @@ def _u16(x: float) -> int:
     return max(0, min(65534, int(round(x))))
 
 
+Fields = tuple[type, tuple]
+"""A message as (pymavlink message class, field values in constructor order)."""
+
+
 class TelemetryBuilder:
-    """Makes pymavlink message objects from a vehicle's current state."""
+    """Makes messages (as ``Fields``) from a vehicle's current state."""
 
     def __init__(self, v: Vehicle) -> None:
         self.v = v
-        self.builders: dict[int, Callable[[], M.MAVLink_message]] = {
+        self.builders: dict[int, Callable[[], Fields | None]] = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
             M.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
             M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
@@ -82,64 +86,64 @@ class TelemetryBuilder:
         return math.atan2(a_right, g), -math.atan2(a_fwd, g), s.yaw
 
     # -- builders ----------------------------------------------------------------------
-    def heartbeat(self) -> M.MAVLink_message:
+    def heartbeat(self) -> Fields:
         v = self.v
         base = v.mode.base_flags | (M.MAV_MODE_FLAG_SAFETY_ARMED if v.armed else 0)
-        return M.MAVLink_heartbeat_message(
+        return M.MAVLink_heartbeat_message, (
             M.MAV_TYPE_QUADROTOR, v.rules.autopilot, base, v.mode.custom_mode,
             v.system_status(), 3)
 
-    def sys_status(self) -> M.MAVLink_message:
+    def sys_status(self) -> Fields:
         v, b = self.v, self.v.battery
         present = SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK
         health = 0 if v.crashed else SENSORS | (
             M.MAV_SYS_STATUS_PREARM_CHECK if v.armed or v.arm_refusal() is None else 0)
-        return M.MAVLink_sys_status_message(
+        return M.MAVLink_sys_status_message, (
             present, present, health, 250, _u16(b.voltage * 1000), _i16(b.current_a * 100),
             int(round(b.remaining * 100)), 0, 0, 0, 0, 0, 0)
 
-    def extended_sys_state(self) -> M.MAVLink_message:
-        return M.MAVLink_extended_sys_state_message(
+    def extended_sys_state(self) -> Fields:
+        return M.MAVLink_extended_sys_state_message, (
             M.MAV_VTOL_STATE_UNDEFINED, self.v.landed_state())
 
-    def attitude(self) -> M.MAVLink_message:
+    def attitude(self) -> Fields:
         r, p, y = self._attitude()
-        return M.MAVLink_attitude_message(self.v.boot_ms(), r, p, y, 0.0, 0.0,
+        return M.MAVLink_attitude_message, (self.v.boot_ms(), r, p, y, 0.0, 0.0,
                                           self.v.state.yaw_rate)
 
-    def attitude_quaternion(self) -> M.MAVLink_message:
+    def attitude_quaternion(self) -> Fields:
         r, p, y = self._attitude()
         q = _quat_from_euler(r, p, y)
-        return M.MAVLink_attitude_quaternion_message(self.v.boot_ms(), *q, 0.0, 0.0,
+        return M.MAVLink_attitude_quaternion_message, (self.v.boot_ms(), *q, 0.0, 0.0,
                                                      self.v.state.yaw_rate)
 
-    def local_position_ned(self) -> M.MAVLink_message:
+    def local_position_ned(self) -> Fields:
         p, vel = self.v.reported_pos, self.v.reported_vel
-        return M.MAVLink_local_position_ned_message(self.v.boot_ms(), *p, *vel)
+        return M.MAVLink_local_position_ned_message, (self.v.boot_ms(), *p, *vel)
 
-    def global_position_int(self) -> M.MAVLink_message:
+    def global_position_int(self) -> Fields:
         v = self.v
         p, vel = v.reported_pos, v.reported_vel
         lat, lon, alt = v.local_to_geodetic(p)
         hdg = int(round(math.degrees(v.state.yaw) * 100)) % 36000
-        return M.MAVLink_global_position_int_message(
+        return M.MAVLink_global_position_int_message, (
             v.boot_ms(), int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
             int(round(-p[2] * 1000)), _i16(vel[0] * 100), _i16(vel[1] * 100),
             _i16(vel[2] * 100), hdg)
 
-    def gps_raw_int(self) -> M.MAVLink_message:
+    def gps_raw_int(self) -> Fields:
         v = self.v
         p, vel = v.reported_pos, v.reported_vel
         lat, lon, alt = v.local_to_geodetic(p)
         gs = math.hypot(vel[0], vel[1])
         cog = int(round(math.degrees(math.atan2(vel[1], vel[0])) * 100)) % 36000 if gs > 0.1 \
             else UINT16_MAX
-        return M.MAVLink_gps_raw_int_message(
+        return M.MAVLink_gps_raw_int_message, (
             v.time_usec(), M.GPS_FIX_TYPE_3D_FIX, int(round(lat * 1e7)), int(round(lon * 1e7)),
             int(round(alt * 1000)), 80, 120, _u16(gs * 100), cog, 14,
             int(round(alt * 1000)), 500, 800, 200, 0, 0)
 
-    def battery_status(self) -> M.MAVLink_message:
+    def battery_status(self) -> Fields:
         b = self.v.battery
         cell_mv = _u16(b.cell_voltage * 1000)
         cells = [cell_mv] * min(b.cells, 10) + [UINT16_MAX] * (10 - min(b.cells, 10))
@@ -149,55 +153,55 @@ class TelemetryBuilder:
                  M.MAV_BATTERY_CHARGE_STATE_EMERGENCY)[level]
         hours = b.remaining * b.capacity_mah / 1000.0 / max(b.current_a, 0.1)
         t_rem = min(2**31 - 1, int(hours * 3600.0))
-        return M.MAVLink_battery_status_message(
+        return M.MAVLink_battery_status_message, (
             0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, INT16_MAX, cells,
             _i16(b.current_a * 100), min(int(round(b.consumed_mah)), 2**31 - 1), -1,
             int(round(b.remaining * 100)), t_rem, state)
 
-    def home_position(self) -> M.MAVLink_message:
+    def home_position(self) -> Fields:
         lat, lon, alt = self.v.home_geodetic
-        return M.MAVLink_home_position_message(
+        return M.MAVLink_home_position_message, (
             int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)), 0.0, 0.0, 0.0,
             [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, self.v.time_usec())
 
-    def altitude(self) -> M.MAVLink_message:
+    def altitude(self) -> Fields:
         v = self.v
         up = -v.reported_pos[2]
         amsl = v.home_geodetic[2] + up
-        return M.MAVLink_altitude_message(v.time_usec(), amsl, amsl, up, up, math.nan, math.nan)
+        return M.MAVLink_altitude_message, (v.time_usec(), amsl, amsl, up, up, math.nan, math.nan)
 
-    def vfr_hud(self) -> M.MAVLink_message:
+    def vfr_hud(self) -> Fields:
         v = self.v
         p, vel = v.reported_pos, v.reported_vel
         gs = math.hypot(vel[0], vel[1])
         hdg = int(round(math.degrees(v.state.yaw))) % 360
         thr = 0 if not v.armed else (15 if v.landed else 50)
-        return M.MAVLink_vfr_hud_message(gs, gs, hdg, thr, v.home_geodetic[2] - p[2], -vel[2])
+        return M.MAVLink_vfr_hud_message, (gs, gs, hdg, thr, v.home_geodetic[2] - p[2], -vel[2])
 
-    def position_target_local_ned(self) -> M.MAVLink_message | None:
+    def position_target_local_ned(self) -> Fields | None:
         t = self.v.target_echo()
         if t is None:
             return None
-        return M.MAVLink_position_target_local_ned_message(self.v.boot_ms(), *t)
+        return M.MAVLink_position_target_local_ned_message, (self.v.boot_ms(), *t)
 
-    def system_time(self) -> M.MAVLink_message:
-        return M.MAVLink_system_time_message(self.v.unix_usec(), self.v.boot_ms())
+    def system_time(self) -> Fields:
+        return M.MAVLink_system_time_message, (self.v.unix_usec(), self.v.boot_ms())
 
-    def autopilot_version(self) -> M.MAVLink_message:
+    def autopilot_version(self) -> Fields:
         v = self.v
         uid = 0x4650_0000_0000_0000 | (v.config.system_id << 8) | (0 if v.rules.name == "px4"
                                                                      else 1)
-        return M.MAVLink_autopilot_version_message(
+        return M.MAVLink_autopilot_version_message, (
             v.rules.capabilities, v.rules.flight_sw_version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
             0x1209, 0x5740, uid)
 
-    def flight_information(self) -> M.MAVLink_message:
+    def flight_information(self) -> Fields:
         v = self.v
         arm_us = v.armed_since_unix_usec()
-        return M.MAVLink_flight_information_message(v.boot_ms(), arm_us, arm_us, 0)
+        return M.MAVLink_flight_information_message, (v.boot_ms(), arm_us, arm_us, 0)
 
-    def mission_current(self) -> M.MAVLink_message:
-        return M.MAVLink_mission_current_message(0, 0)
+    def mission_current(self) -> Fields:
+        return M.MAVLink_mission_current_message, (0, 0)
 
 
 class StreamScheduler:

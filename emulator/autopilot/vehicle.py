@@ -31,6 +31,7 @@ from emulator.autopilot.kinematics import Demand, Limits, State, Wind, integrate
 from emulator.autopilot.mav import (
     SIGNING_EPOCH_UNIX_S,
     FrameSink,
+    field_packer,
     mavlink,
     new_mavlink,
     pack_unsigned,
@@ -176,9 +177,9 @@ class Vehicle:
         self._report(now)
         for mid in self.streams.due(now):
             build = self.telemetry.builders.get(mid)
-            msg = build() if build else None
-            if msg is not None:
-                self.send(msg)
+            fields = build() if build else None
+            if fields is not None:
+                self.send_fields(*fields)
 
     def outgoing(self) -> bytes:
         """Drain the MAVLink bytes queued for the client(s)."""
@@ -239,6 +240,23 @@ class Vehicle:
             self.counters.tx_errors += 1
             self.event("error", f"cannot pack {msg.get_type()}: {err}")
             return
+        self.counters.tx_messages += 1
+        self.counters.tx_bytes += len(frame)
+
+    def send_fields(self, cls: type, values: tuple) -> None:
+        """Queue a message given as class and field values (the telemetry fast path)."""
+        if self._secret:
+            self.send(cls(*values))
+            return
+        mav = self._mav
+        try:
+            frame = field_packer(cls).frame(values, mav.seq, mav.srcSystem, mav.srcComponent)
+        except (struct.error, ValueError, TypeError) as err:
+            self.counters.tx_errors += 1
+            self.event("error", f"cannot pack {cls.__name__}: {err}")
+            return
+        mav.seq = (mav.seq + 1) & 0xFF
+        self._sink.frames.append(frame)
         self.counters.tx_messages += 1
         self.counters.tx_bytes += len(frame)
 

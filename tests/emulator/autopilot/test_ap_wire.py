@@ -67,3 +67,24 @@ def test_legacy_set_mode_message(lockstep):
     acks = [m for m in gcs.tick() if m.get_type() == "COMMAND_ACK"]
     assert acks[0].command == M.MAVLINK_MSG_ID_SET_MODE and acks[0].result == 0
     assert v.mode.name == "GUIDED"
+
+
+@pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
+def test_field_packer_matches_pymavlink_for_every_telemetry_message(lockstep, flavor):
+    from emulator.autopilot.mav import field_packer
+    v, gcs = lockstep(flavor, battery_initial=0.5)
+    gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    gcs.run(0.5)
+    sink = FrameSink()
+    mav = new_mavlink(sink, 1, 1)
+    built = 0
+    for mid, build in v.telemetry.builders.items():
+        fields = build()
+        if fields is None:
+            continue
+        cls, values = fields
+        assert cls.id == mid
+        mav.send(cls(*values))
+        assert field_packer(cls).frame(values, mav.seq - 1, 1, 1) == sink.drain()[0], cls
+        built += 1
+    assert built >= 15
