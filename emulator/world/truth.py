@@ -23,6 +23,7 @@ knows.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import open3d as o3d
@@ -46,9 +47,14 @@ class GroundTruth:
     origin_index: np.ndarray
     grid: np.ndarray
 
-    @property
+    @cached_property
+    def _observable(self) -> np.ndarray:
+        return (self.grid != UNOBSERVABLE).reshape(-1)
+
+    @cached_property
     def observable_count(self) -> int:
-        return int(np.count_nonzero(self.grid != UNOBSERVABLE))
+        """Voxels that are free or occupied (the denominator of coverage)."""
+        return int(np.count_nonzero(self._observable))
 
     def counts(self) -> dict[str, int]:
         """Number of voxels in each state."""
@@ -59,11 +65,12 @@ class GroundTruth:
         }
 
     def _grid_index(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Grid indices (M, 3) of world points and whether each lies in the grid."""
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        finite = np.all(np.isfinite(pts), axis=1)
-        idx = np.zeros((len(pts), 3), np.int64)
-        idx[finite] = np.floor(pts[finite] / self.voxel).astype(np.int64) - self.origin_index
-        inside = finite & np.all((idx >= 0) & (idx < np.array(self.grid.shape)), axis=1)
+        with np.errstate(invalid="ignore"):
+            f = np.floor(pts * (1.0 / self.voxel)) - self.origin_index
+            inside = np.all((f >= 0) & (f < np.array(self.grid.shape)), axis=1)
+        idx = np.where(inside[:, None], f, 0).astype(np.int64)
         return idx, inside
 
     def state_at(self, points: np.ndarray) -> np.ndarray:
@@ -83,9 +90,11 @@ class GroundTruth:
         idx, inside = self._grid_index(known_centers)
         if not inside.any():
             return 0.0
-        flat = np.unique(np.ravel_multi_index(tuple(idx[inside].T), self.grid.shape))
-        known = np.count_nonzero(self.grid.reshape(-1)[flat] != UNOBSERVABLE)
-        return float(known) / float(total)
+        ijk = idx[inside]
+        _, ny, nz = self.grid.shape
+        seen = np.zeros(self.grid.size, bool)
+        seen[(ijk[:, 0] * ny + ijk[:, 1]) * nz + ijk[:, 2]] = True
+        return float(np.count_nonzero(seen & self._observable)) / float(total)
 
     def centers(self, state: np.int8) -> np.ndarray:
         """World centres (M, 3) float64 of the voxels in ``state``."""

@@ -54,6 +54,12 @@ def test_forest_is_deterministic_per_seed() -> None:
     assert not np.array_equal(a.trunks[:10], c.trunks[:10])
 
 
+def test_mesh_holds_every_triangle_of_the_scene() -> None:
+    w = make_forest(size=(10.0, 10.0), seed=2)
+    assert w.mesh.triangle.indices.shape[0] == w.triangle_count
+    assert w.mesh.vertex.positions.numpy()[:, 2].min() == pytest.approx(-0.2)  # ground slab
+
+
 def test_branches_add_geometry() -> None:
     plain, branchy = make_forest(seed=4), make_forest(seed=4, branches=True)
     assert np.array_equal(plain.trunks, branchy.trunks)
