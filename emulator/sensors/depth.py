@@ -65,7 +65,7 @@ class DepthCamera:
         rays = np.column_stack([
             np.ones(u.size), -(u.ravel() - c.width / 2) / fx, -(v.ravel() - c.height / 2) / fy
         ])
-        self._rays = rays  # x component 1: a ray's parameter is the depth
+        self._rays = rays.astype(np.float32)  # x component 1: a ray's parameter is the depth
         self._rng = np.random.default_rng([c.seed, 5])
 
     def scan(
@@ -78,11 +78,11 @@ class DepthCamera:
         pose = check_pose(pose_start, "pose_start")
         if pose_end is not None:
             check_pose(pose_end, "pose_end")
-        dirs = self._rays @ pose[:3, :3].T
-        origins = np.broadcast_to(pose[:3, 3], dirs.shape)
-        rays = np.hstack([origins, dirs]).astype(np.float32)
+        rays = np.empty((len(self._rays), 6), np.float32)
+        rays[:, :3] = pose[:3, 3]
+        rays[:, 3:] = self._rays @ pose[:3, :3].T.astype(np.float32)
         depth = self.scene.cast_rays(o3d.core.Tensor(rays), nthreads=c.threads)["t_hit"]
-        depth = depth.numpy().astype(np.float64)
+        depth = depth.numpy()
         keep = np.isfinite(depth) & (depth <= c.range)
         if c.dropout > 0.0:
             keep &= self._rng.random(len(depth)) >= c.dropout

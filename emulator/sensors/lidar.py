@@ -137,7 +137,9 @@ class Lidar:
         d, times = self.pattern(self.sweeps)
         self.sweeps += 1
         origins, dirs = interpolate_rays(p0, p1, times * c.rate, d)
-        rays = np.hstack([origins, dirs]).astype(np.float32)
+        rays = np.empty((len(d), 6), np.float32)
+        rays[:, :3] = origins
+        rays[:, 3:] = dirs
         hit = self.scene.cast_rays(o3d.core.Tensor(rays), nthreads=c.threads)
         r = hit["t_hit"].numpy().astype(np.float64)
         keep = np.isfinite(r) & (r <= c.range)
