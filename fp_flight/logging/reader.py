@@ -5,27 +5,41 @@
         points, channels = unpack_points(m.json())
     reader.truncated, reader.problem             # True + why, if the file ended early
 
-The file is read record by record without seeking, so a log cut short (a SIGKILLed run,
-a copy cut mid-way) yields every message of every complete chunk and then stops; the
-footer's absence marks it truncated. A chunk whose CRC or compression is damaged is
-skipped whole and counted (``damaged_chunks``), and reading goes on with the next one.
+The file is read record by record from the start (the summary at the end is not needed),
+so a log cut short (a SIGKILLed run, a copy cut mid-way) yields every message of every
+complete chunk and then stops; the footer's absence marks it truncated. A chunk whose CRC
+or compression is damaged is skipped whole and counted (``damaged_chunks``), and reading
+goes on with the next record. Records are parsed with ``struct`` straight from the
+decompressed chunk, and messages of unwanted topics are skipped without being copied,
+which makes a full read several times faster than the ``mcap`` library's stream reader.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import struct
+import zlib
 from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass
+from io import BytesIO
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
-from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+import zstandard
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
+from mcap.records import Channel, Metadata, Schema
 
 from fp_flight.errors import BadInput
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+_FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK, _METADATA = 0x02, 0x03, 0x04, 0x05, 0x06, 0x0C
+_HEAD = struct.Struct("<BQ")
+_MSG_HEAD = struct.Struct("<HIQQ")        # channel id, sequence, log time, publish time
+_CHUNK_HEAD = struct.Struct("<QQQII")     # start, end, uncompressed size, crc, len(compr.)
 _UNKNOWN = ("", "")
+_DAMAGE = (ValueError, struct.error, UnicodeDecodeError, McapError)
 
 
 @dataclass(frozen=True, slots=True)
@@ -59,6 +73,10 @@ def check_mcap(path: str | Path) -> Path:
     return p
 
 
+def _stream(body: bytes) -> ReadDataStream:
+    return ReadDataStream(BytesIO(body))
+
+
 class LogReader:
     """Reads one log front to back. ``metadata`` (name -> key/values), ``channels``
     (topic -> schema name), ``truncated``, ``damaged_chunks`` and ``problem`` fill in as
@@ -73,58 +91,24 @@ class LogReader:
         self.complete = False
         self.damaged_chunks = 0
         self.orphan_messages = 0
+        self._schemas: dict[int, str] = {}
+        self._chans: dict[int, tuple[str, str] | None] = {}
+        self._want: Callable[[str], bool] = lambda _t: True
+        self._zstd = zstandard.ZstdDecompressor()
 
     def messages(self, topics: Collection[str] | Callable[[str], bool] | None = None
                  ) -> Iterator[LogMessage]:
         """Messages in file order whose topic is in ``topics`` (or passes it, if callable;
         all when None). Stops quietly at the end of the readable part of the file."""
-        want: Callable[[str], bool]
         if topics is None:
-            def want(_t: str) -> bool:
-                return True
+            self._want = lambda _t: True
         elif callable(topics):
-            want = topics
+            self._want = topics
         else:
-            wanted = frozenset(topics)
-            want = wanted.__contains__
-        schemas: dict[int, str] = {}
-        chans: dict[int, tuple[str, str] | None] = {}
+            self._want = frozenset(topics).__contains__
+        self._schemas, self._chans = {}, {}
         with open(self.path, "rb") as f:
-            records = StreamReader(f, emit_chunks=True, record_size_limit=2**31).records
-            while True:
-                try:
-                    rec = next(records)
-                except StopIteration:
-                    break
-                except Exception as err:  # noqa: BLE001 - damage in the record framing:
-                    self.truncated = True  # nothing after it can be found, stop here
-                    self.problem = _describe(err)
-                    break
-                if isinstance(rec, Chunk):
-                    try:
-                        inner = breakup_chunk(rec, validate_crc=True)
-                    except Exception:  # noqa: BLE001 - a damaged chunk is skipped whole
-                        self.damaged_chunks += 1
-                        continue
-                else:
-                    inner = [rec]
-                for r in inner:
-                    if isinstance(r, Message):
-                        ch = chans.get(r.channel_id, _UNKNOWN)
-                        if ch is _UNKNOWN:
-                            self.orphan_messages += 1   # its channel was in a damaged chunk
-                        elif ch is not None:
-                            yield LogMessage(ch[0], ch[1], r.log_time, r.data)
-                    elif isinstance(r, Channel):
-                        schema = schemas.get(r.schema_id, "")
-                        self.channels[r.topic] = schema
-                        chans[r.id] = (r.topic, schema) if want(r.topic) else None
-                    elif isinstance(r, Schema):
-                        schemas[r.id] = r.name
-                    elif isinstance(r, Metadata):
-                        self.metadata[r.name] = dict(r.metadata)
-                    elif isinstance(r, Footer):
-                        self.complete = True
+            yield from self._read_file(f, os.fstat(f.fileno()).st_size)
         if not self.complete:
             self.truncated = True
             self.problem = self.problem or "file ends before the MCAP footer"
@@ -134,10 +118,89 @@ class LogReader:
                 note += f", {self.orphan_messages} later messages lost their channel"
             self.problem = f"{self.problem}; {note}" if self.problem else note
 
+    def _read_file(self, f: BinaryIO, size: int) -> Iterator[LogMessage]:
+        f.seek(len(MCAP_MAGIC))
+        pos = len(MCAP_MAGIC)
+        while True:
+            head = f.read(_HEAD.size)
+            if len(head) < _HEAD.size:
+                if head:
+                    self.problem = "file ends mid-record (truncated)"
+                return
+            op, length = _HEAD.unpack(head)
+            pos += _HEAD.size
+            if length > size - pos:
+                self.problem = "file ends mid-record (truncated)"
+                return
+            if op not in (_CHUNK, _SCHEMA, _CHANNEL, _METADATA, _FOOTER, _MESSAGE):
+                f.seek(length, os.SEEK_CUR)      # indexes, statistics, summary offsets
+                pos += length
+                continue
+            body = f.read(length)
+            pos += length
+            if op == _FOOTER:
+                self.complete = True
+                return
+            if op == _CHUNK:
+                records = self._unchunk(body)
+                if records is not None:
+                    try:
+                        yield from self._records(records)
+                    except _DAMAGE:
+                        self.damaged_chunks += 1
+                continue
+            try:
+                yield from self._records(_HEAD.pack(op, length) + body)
+            except _DAMAGE as err:
+                self.problem = f"damaged record: {type(err).__name__}"
+                return
 
-def _describe(err: Exception) -> str:
-    name = type(err).__name__
-    if name == "EndOfFile":
-        return "file ends mid-record (truncated)"
-    text = str(err).splitlines()[0] if str(err) else ""
-    return f"damaged record: {name}{': ' + text if text else ''}"
+    def _unchunk(self, body: bytes) -> bytes | None:
+        """The records inside a chunk, or None (counted) if it is damaged."""
+        try:
+            _s, _e, usize, crc, clen = _CHUNK_HEAD.unpack_from(body, 0)
+            comp = body[_CHUNK_HEAD.size:_CHUNK_HEAD.size + clen].decode()
+            (dlen,) = struct.unpack_from("<Q", body, _CHUNK_HEAD.size + clen)
+            start = _CHUNK_HEAD.size + clen + 8
+            payload = body[start:start + dlen]
+            if comp == "zstd":
+                data = self._zstd.decompress(payload, max_output_size=usize)
+            elif comp == "":
+                data = payload
+            else:
+                raise ValueError(f"unsupported chunk compression {comp!r}")
+            if len(data) != usize or (crc and zlib.crc32(data) != crc):
+                raise ValueError("chunk CRC or size mismatch")
+            return data
+        except (*_DAMAGE, zstandard.ZstdError):
+            self.damaged_chunks += 1
+            return None
+
+    def _records(self, data: bytes) -> Iterator[LogMessage]:
+        """Messages of the records in ``data``; schemas, channels, metadata are noted."""
+        pos, n = 0, len(data)
+        chans = self._chans
+        unpack_head, unpack_msg = _HEAD.unpack_from, _MSG_HEAD.unpack_from
+        while pos + 9 <= n:
+            op, length = unpack_head(data, pos)
+            start, pos = pos + 9, pos + 9 + length
+            if pos > n:
+                raise ValueError("record runs past its chunk")
+            if op == _MESSAGE:
+                cid, _seq, log_time, _pub = unpack_msg(data, start)
+                ch = chans.get(cid, _UNKNOWN)
+                if ch is _UNKNOWN:
+                    self.orphan_messages += 1
+                elif ch is not None:
+                    yield LogMessage(ch[0], ch[1], log_time, data[start + 22:pos])
+            elif op == _CHANNEL:
+                c = Channel.read(_stream(data[start:pos]))
+                schema = self._schemas.get(c.schema_id, "")
+                self.channels[c.topic] = schema
+                chans[c.id] = (c.topic, schema) if self._want(c.topic) else None
+            elif op == _SCHEMA:
+                s = Schema.read(_stream(data[start:pos]))
+                self._schemas[s.id] = s.name
+            elif op == _METADATA:
+                m = Metadata.read(_stream(data[start:pos]))
+                self.metadata[m.name] = dict(m.metadata)
