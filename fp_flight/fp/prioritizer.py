@@ -25,6 +25,13 @@ effective components enter k_c, the coherence and the reported means/weights: a 
 component (mean at the data mean, covariance at the prior) would otherwise win k_c whenever
 the robot is far from every viewpoint and make the coherence meaningless.
 
+K-means ablation (``clustering="kmeans"``): scikit-learn ``KMeans`` with K fixed
+(``n_clusters``; the paper fixes it to the largest DP-GMM count seen, see
+``max_components_seen``), k_c = the cluster whose centre is nearest the robot, and
+P(k_c | xi) = 1 inside cluster k_c and 0 outside, normalised to sum to 1 (so 1 / |k_c|
+inside), which leaves the ranking inside the cluster to P(I | xi) exactly as the paper's
+binary coherence does.
+
 Input positions are sorted lexicographically before fitting and the results mapped back, so
 the answer does not depend on the order of the viewpoints, and it is deterministic for a seed
 (and, with warm starts, for the same sequence of calls).
