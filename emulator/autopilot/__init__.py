@@ -1,7 +1,21 @@
 """Emulated MAVLink autopilots (PX4 and ArduCopter flavours) for CI and lockstep runs.
 
-``Vehicle`` is one autopilot behind a byte API (``receive`` / ``step`` / ``outgoing``);
-``Fleet`` steps several on one clock; ``server.serve`` puts them on real UDP/TCP ports.
+In process (lockstep)::
+
+    clock = SimClock()
+    v = Vehicle(VehicleConfig(flavor="px4", system_id=1, home_enu=(x, y, z)), clock)
+    v.set_collision_check(lambda p_enu: world.collides(p_enu, r))   # optional
+    loop: v.receive(client_bytes); clock.advance(dt_ns); v.step(dt_ns / 1e9)
+          send(v.outgoing()); log(v.pop_events()); v.truth  # world-frame ground truth
+
+On sockets: ``fp-emulator serve --vehicles N --flavor px4|ardupilot [--speedup X]
+[--base-port P]`` (``server.Server``; its ``fleet.callbacks`` take ``cb(vehicles, t_ns)``).
+
+Modules: ``vehicle`` (state, modes, timers), ``commands`` (COMMAND_LONG/INT, setpoints,
+failsafe rules), ``protocols`` (params, mission, timesync), ``setpoints`` (type_mask and
+frames), ``kinematics`` (point mass), ``telemetry`` (streams), ``flavors`` (PX4 /
+ArduCopter tables), ``params``, ``battery``, ``geo``, ``mav`` (pymavlink setup, packing),
+``fleet``, ``server``.
 """
 
 from emulator.autopilot.config import Flavor, VehicleConfig
