@@ -68,6 +68,16 @@ def battery_action(v: Vehicle, level: int) -> str | None:
     return {1: "land", 2: "rtl", 3: "rtl", 4: "rtl", 5: "terminate"}.get(code)
 
 
+def gcs_loss_rule(v: Vehicle) -> tuple[float, str | None]:
+    """(timeout s, action or None) for a lost ground-station heartbeat."""
+    p = v.params
+    if v.rules.name == "px4":
+        act = {1: "hold", 2: "rtl", 3: "land"}.get(int(p["NAV_DLL_ACT"]))
+        return p["COM_DL_LOSS_T"], act
+    act = {1: "rtl", 2: "rtl", 3: "rtl", 4: "land", 5: "land"}.get(int(p["FS_GCS_ENABLE"]))
+    return p["FS_GCS_TIMEOUT"], act
+
+
 def run_failsafe_action(v: Vehicle, action: str, why: str) -> None:
     """Execute a failsafe action (land, rtl, hold, terminate, disarm) and report it."""
     v.failsafe_active = True

@@ -61,6 +61,8 @@ PX4_PARAMS: tuple[ParamSpec, ...] = (
     _p("COM_DISARM_LAND", 2.0, REAL32, -1.0, 20.0),     # s after landing (<=0: off)
     _p("COM_DISARM_PRFLT", 10.0, REAL32, -1.0, 20.0),   # s armed without takeoff (<=0: off)
     _p("COM_RC_IN_MODE", 3, INT32, 0, 4),               # 4: no manual control needed
+    _p("COM_DL_LOSS_T", 10.0, REAL32, 5.0, 300.0),      # s without GCS heartbeat
+    _p("NAV_DLL_ACT", 0, INT32, 0, 6),                  # 0 off, 1 hold, 2 RTL, 3 land
     _p("COM_LOW_BAT_ACT", 3, INT32, 0, 3),              # 0 warn, 2 land, 3 RTL then land
     _p("BAT_LOW_THR", 0.15, REAL32, 0.12, 0.5),         # fraction
     _p("BAT_CRIT_THR", 0.07, REAL32, 0.05, 0.25),
@@ -69,6 +71,7 @@ PX4_PARAMS: tuple[ParamSpec, ...] = (
     _p("BAT1_N_CELLS", 4, INT32, 1, 14),
     _p("BAT1_V_CHARGED", 4.2, REAL32, 3.0, 5.0),        # V per cell
     _p("BAT1_V_EMPTY", 3.3, REAL32, 2.5, 4.0),
+    # informational (read by MAVSDK / QGC at connection), not acted upon:
     _p("CAL_ACC0_ID", 1310988, INT32),
     _p("CAL_GYRO0_ID", 1310988, INT32),
     _p("CAL_MAG0_ID", 197388, INT32),
@@ -99,9 +102,11 @@ ARDUCOPTER_PARAMS: tuple[ParamSpec, ...] = (
     _p("BATT_CRT_VOLT", 13.6, REAL32, 0.0, 60.0),
     _p("BATT_FS_LOW_ACT", 2, INT8, 0, 5),               # 0 none, 1 land, 2 RTL
     _p("BATT_FS_CRT_ACT", 1, INT8, 0, 5),
+    # informational, not acted upon:
     _p("SYSID_THISMAV", 1, INT16, 1, 255),
     _p("FRAME_CLASS", 1, INT8, 0, 15),
-    _p("FS_GCS_ENABLE", 0, INT8, 0, 7),
+    _p("FS_GCS_ENABLE", 0, INT8, 0, 7),                 # 0 off, 1 RTL, 5 land
+    _p("FS_GCS_TIMEOUT", 5.0, REAL32, 2.0, 120.0),      # s without GCS heartbeat
 )
 
 

@@ -133,6 +133,7 @@ class Vehicle:
         self._collision: Callable[[np.ndarray], bool] | None = None
         self._events: deque[VehicleEvent] = deque(maxlen=MAX_EVENTS)
         self.last_gcs_heartbeat_ns: int | None = None
+        self.gcs_lost = False
         self.reported_pos = list(self.state.pos)
         self.reported_vel = [0.0, 0.0, 0.0]
         self.telemetry = TelemetryBuilder(self)
@@ -575,6 +576,7 @@ class Vehicle:
             self._pending_failsafe = None
             commands.run_failsafe_action(self, act, "offboard loss")
         self._battery_failsafe()
+        self._gcs_failsafe(now)
         # auto-disarm on the ground
         if self.armed and self.landed:
             if self._landed_since_ns is None:
@@ -585,6 +587,23 @@ class Vehicle:
                             else "auto-disarm: no takeoff")
         elif not self.landed:
             self._landed_since_ns = None
+
+    def _gcs_failsafe(self, now: int) -> None:
+        """NAV_DLL_ACT / FS_GCS_ENABLE: only once a GCS has been heard, only in the air."""
+        last = self.last_gcs_heartbeat_ns
+        if last is None or self.gcs_lost or not self.armed or self.landed:
+            return
+        timeout, act = commands.gcs_loss_rule(self)
+        if act is not None and now - last > timeout * NS:
+            self.gcs_lost = True
+            commands.run_failsafe_action(self, act, "GCS link lost")
+
+    def gcs_heartbeat(self) -> None:
+        """A ground-station heartbeat arrived (link regained if it was lost)."""
+        if self.gcs_lost:
+            self.event("link", "GCS link regained")
+        self.gcs_lost = False
+        self.last_gcs_heartbeat_ns = self.clock.now_ns()
 
     def _battery_failsafe(self) -> None:
         level = commands.battery_level(self)

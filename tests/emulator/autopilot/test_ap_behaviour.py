@@ -300,3 +300,24 @@ def test_px4_takeoff_mode_then_arm_climbs_to_mis_takeoff_alt(lockstep):
     ext = gcs.of_type("EXTENDED_SYS_STATE")
     assert M.MAV_LANDED_STATE_TAKEOFF in {m.landed_state for m in ext}
     assert ext[-1].landed_state == M.MAV_LANDED_STATE_IN_AIR
+
+
+@pytest.mark.parametrize("flavor,params,timeout,mode", [
+    ("px4", {"NAV_DLL_ACT": 3}, 10.0, "AUTO.LAND"),
+    ("ardupilot", {"FS_GCS_ENABLE": 1}, 5.0, "RTL"),
+])
+def test_gcs_heartbeat_loss_failsafe(lockstep, flavor, params, timeout, mode):
+    v, gcs = lockstep(flavor, params=params)
+
+    def beat():
+        gcs.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    gcs.run(0.2, each=beat)
+    (_fly_px4 if flavor == "px4" else _fly_ardu)(v, gcs)
+    gcs.run(timeout + 5.0, each=lambda: (beat(), gcs.setpoint(VEL_ONLY)))
+    assert v.mode.name != mode  # heartbeats keep the link
+    gcs.run(timeout - 0.5, each=lambda: gcs.setpoint(VEL_ONLY))
+    assert v.mode.name != mode
+    gcs.run(1.0, each=lambda: gcs.setpoint(VEL_ONLY))
+    assert v.mode.name == mode and v.gcs_lost
+    gcs.run(0.2, each=beat)
+    assert not v.gcs_lost and any(e.text == "GCS link regained" for e in v.pop_events())
