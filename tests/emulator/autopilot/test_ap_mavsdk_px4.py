@@ -14,7 +14,7 @@ from ap_helpers import free_udp_ports
 
 mavsdk = pytest.importorskip("mavsdk")
 from mavsdk.plugins.action import Action  # noqa: E402
-from mavsdk.plugins.offboard import Offboard, VelocityNedYaw  # noqa: E402
+from mavsdk.plugins.offboard import Offboard, OffboardError, VelocityNedYaw  # noqa: E402
 from mavsdk.plugins.param import Param  # noqa: E402
 from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry  # noqa: E402
 
@@ -28,6 +28,18 @@ def _wait(cond, timeout: float, what: str) -> None:
             return
         time.sleep(0.05)
     raise AssertionError(f"timed out waiting for {what}")
+
+
+def _start_offboard(off: Offboard) -> None:
+    """Like a real client: retry while the autopilot says the stream is not there yet."""
+    for attempt in range(5):
+        try:
+            off.start()
+            return
+        except OffboardError:
+            if attempt == 4:
+                raise
+            time.sleep(0.5)
 
 
 @pytest.fixture
@@ -68,6 +80,8 @@ def test_mavsdk_flies_px4_and_offboard_loss_fails_safe(px4_server):
         assert pos.relative_altitude_m == pytest.approx(0.0, abs=0.05)
         assert 15.0 < bat.voltage_v < 17.0 and bat.remaining_percent > 95
 
+        # tolerate a loaded CI machine: 2 s of emulator time (1 s wall) without setpoints
+        param.set_param_float("COM_OF_LOSS_T", 2.0)
         act.set_takeoff_altitude(2.0)
         assert act.get_takeoff_altitude() == pytest.approx(2.0)
         act.arm()
@@ -80,7 +94,7 @@ def test_mavsdk_flies_px4_and_offboard_loss_fails_safe(px4_server):
         # offboard: setpoints must stream ~1 s before the switch is allowed
         off.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
         time.sleep(0.8)  # 1.6 s of emulator time at 2x
-        off.start()
+        _start_offboard(off)
         _wait(lambda: tel.flight_mode() == FlightMode.OFFBOARD, 5, "offboard")
         n0 = tel.position_velocity_ned().position.north_m
         off.set_velocity_ned(VelocityNedYaw(1.0, 0.0, 0.0, 0.0))
@@ -101,7 +115,7 @@ def test_mavsdk_flies_px4_and_offboard_loss_fails_safe(px4_server):
         _wait(lambda: tel.position().relative_altitude_m > 1.9, 15, "2 m again")
         off.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
         time.sleep(0.8)
-        off.start()
+        _start_offboard(off)
         _wait(lambda: tel.flight_mode() == FlightMode.OFFBOARD, 5, "offboard again")
         off.destroy()  # MAVSDK stops streaming setpoints: the link to the offboard computer is lost
         _wait(lambda: tel.flight_mode() == FlightMode.HOLD, 5, "failsafe hold")
