@@ -73,9 +73,18 @@ def make_path(w, seconds: float):
         ib = tuple(int(v / res) for v in b)
         route, _ = route_through_array(cost, ia, ib, fully_connected=True, geometric=True)
         pts.append((np.array(route) + 0.5) * res)
-    xy = np.concatenate(pts)
-    k = 16  # smooth corners (moving average over 8 m), keep the ends
-    pad = np.pad(xy, ((k, k), (0, 0)), mode="edge")
+    raw = np.concatenate(pts)
+    for k in (16, 12, 8, 5, 3):  # moving-average half-widths (cells): smoothest clear path
+        found = _smoothed_path(w, raw, k, seconds)
+        if found is not None:
+            return found
+    raise RuntimeError("no smoothing of the benchmark route is clear of trunks and turns")
+
+
+def _smoothed_path(w, raw: np.ndarray, k: int, seconds: float):
+    """The route smoothed by a (2k+1)-point moving average, if it is clear of trunks by
+    0.4 m and turns at most 1.5 rad/s at 1 m/s; else None."""
+    pad = np.pad(raw, ((k, k), (0, 0)), mode="edge")
     xy = np.stack(
         [np.convolve(pad[:, i], np.ones(2 * k + 1) / (2 * k + 1), "valid") for i in (0, 1)], 1
     )
@@ -83,22 +92,27 @@ def make_path(w, seconds: float):
     s_along = np.concatenate([[0.0], np.cumsum(seg)])
     if s_along[-1] < seconds + 1.0:
         raise RuntimeError(f"path of {s_along[-1]:.1f} m is shorter than {seconds} s at 1 m/s")
-    ts = np.arange(0.0, seconds + PERIOD, 0.05)
+    ts = np.arange(0.0, seconds + 2 * PERIOD, 0.05)  # 1 m/s: arc length = time
     x = np.interp(ts, s_along, xy[:, 0])
     y = np.interp(ts, s_along, xy[:, 1])
     if np.any(w.collides(np.column_stack([x, y, np.full_like(x, ALT)]), 0.4)):
-        raise RuntimeError("benchmark path collides with a trunk")
+        return None
+
+    # yaw: the path's heading, unwrapped and averaged over 3 s (a drone turns smoothly)
+    heading = np.unwrap(np.arctan2(np.gradient(y), np.gradient(x)))
+    h = 30
+    yaw = np.convolve(np.pad(heading, h, mode="edge"), np.ones(2 * h + 1) / (2 * h + 1), "valid")
+    if np.max(np.abs(np.diff(yaw))) / 0.05 > 1.5:
+        return None
 
     def pose(t):
-        s0 = float(np.clip(t, 0.0, s_along[-1]))  # 1 m/s: arc length = time
-        px, py = np.interp(s0, s_along, xy[:, 0]), np.interp(s0, s_along, xy[:, 1])
-        qx = np.interp(s0 + 0.5, s_along, xy[:, 0])
-        qy = np.interp(s0 + 0.5, s_along, xy[:, 1])
-        return pose_matrix(float(px), float(py), ALT, yaw=float(np.arctan2(qy - py, qx - px)))
+        return pose_matrix(
+            float(np.interp(t, ts, x)),
+            float(np.interp(t, ts, y)),
+            ALT,
+            yaw=float(np.interp(t, ts, yaw)),
+        )
 
-    yaw = np.unwrap([np.arctan2(pose(t)[1, 0], pose(t)[0, 0]) for t in ts])
-    if np.max(np.abs(np.diff(yaw))) / 0.05 > 1.5:
-        raise RuntimeError("benchmark path turns faster than 1.5 rad/s")
     return pose, float(s_along[-1])
 
 

@@ -180,7 +180,7 @@ class LidarOdometry:
         if self.config.dense_source:
             source = frame_down
         icp_ms, icp_cpu = _ms(t_icp), time.thread_time() - c_icp
-        source = self._thin_horizontal(source, prediction)
+        source, n_structure = self._thin_horizontal(source, prediction)
         t_icp, c_icp = time.perf_counter(), time.thread_time()
         sigma = kiss.adaptive_threshold.get_threshold()
         new_pose = kiss.registration.align_points_to_map(
@@ -195,7 +195,7 @@ class LidarOdometry:
         reason = self._implausible(new_pose, stamp)
         note = None
         if reason is None:
-            reason = self._poor_fit(source, new_pose)
+            reason = self._poor_fit(source[:n_structure], new_pose)
             if reason is not None:
                 self._poor_fits_in_a_row += 1
                 if self._poor_fits_in_a_row > cfg.max_poor_fits:
@@ -229,25 +229,32 @@ class LidarOdometry:
             icp_ms,
         )
 
-    def _thin_horizontal(self, source: np.ndarray, prediction: np.ndarray) -> np.ndarray:
+    def _thin_horizontal(
+        self, source: np.ndarray, prediction: np.ndarray
+    ) -> tuple[np.ndarray, int]:
         """Thin points on horizontal surfaces (ground, floors) to one per
         ``horizontal_thinning`` metre square cell. Point-to-point ICP on a densely sampled
         flat ground resists sliding along it and, with ground points outnumbering trunks
         5:1, freezes the horizontal estimate; a few ground points still pin height, roll and
-        pitch. A point is on a horizontal surface when the points of its ``_FLAT_CELL``
+        pitch. Returns the thinned points, non-horizontal ("structure") points first, and
+        their count. A point is on a horizontal surface when the points of its ``_FLAT_CELL``
         square cell (gravity-aligned with the predicted attitude) span less than
         ``_FLAT_SPREAD`` m vertically."""
         cell = self.config.horizontal_thinning
         if cell <= 0 or source.shape[0] < 10:
-            return source
+            return source, source.shape[0]
         q = source @ (self.T_world_start @ prediction)[:3, :3].T
         flat = _cell_spread(q, _FLAT_CELL) < _FLAT_SPREAD
         ij = np.floor(q[flat, :2] / cell).astype(np.int64)
         _, pick = np.unique(ij[:, 0] * 2_000_003 + ij[:, 1], return_index=True)
-        return np.vstack([source[~flat], source[flat][pick]])
+        n_structure = int((~flat).sum())
+        if n_structure < 30:  # too little structure: let the fit check use everything
+            n_structure = n_structure + pick.size
+        return np.vstack([source[~flat], source[flat][pick]]), n_structure
 
     def _poor_fit(self, source: np.ndarray, pose_odom: np.ndarray) -> str | None:
-        """The fit check on (up to 400) source points; see :class:`OdometryConfig`."""
+        """The fit check on (up to 400) structure points (ground matches everywhere, so it
+        is left out); see :class:`OdometryConfig`."""
         cfg = self.config
         if cfg.min_inlier_fraction <= 0 or self._kiss.local_map.empty():
             return None

@@ -33,6 +33,17 @@ def body_path(start, t):
     return pose_matrix(x, y, 1.5, yaw=yaw)
 
 
+def clear_start(w, seconds=10.0):
+    """Start (x, y) whose whole :func:`body_path` stays 0.5 m clear of trunks."""
+    ts = np.arange(0.0, seconds + PERIOD, 0.05)
+    for y0 in np.arange(2.0, 18.0, 0.25):
+        start = np.array([1.0, y0])
+        pts = np.array([body_path(start, t)[:3, 3] for t in ts])
+        if not np.any(w.collides(pts, 0.5)):
+            return start
+    raise AssertionError("no clear path in this forest")
+
+
 def occupancy_scores(m, truth, lo, hi):
     """(precision, recall) of OCCUPIED voxels with a one-voxel tolerance: a map-occupied
     voxel in bounds is right if a truly occupied voxel is within one voxel (26-neighbours);
@@ -51,7 +62,7 @@ def flight():
     w = make_forest("sparse", size=(20.0, 20.0), seed=0)
     lo, hi = w.lo, w.hi
     truth = w.ground_truth(V)
-    start = np.array([1.0, 9.5])  # a path clear of trunks by 0.5 m
+    start = clear_start(w)
     lidar = Lidar(LidarConfig(points=20_000, fov_v=HEIGHT_OBSERVABLE_FOV_V), w.scene)
     bs = lidar.body_from_sensor
     odo = LidarOdometry(OdometryConfig(), sensor_pose_from_body(body_path(start, PERIOD / 2), bs))
@@ -60,7 +71,6 @@ def flight():
     results, coverage, frontier_counts = [], [], []
     for k in range(100):
         t = k * PERIOD
-        assert not w.collides(body_path(start, t)[:3, 3], 0.3)
         pts, times = lidar.scan(
             lidar.sensor_pose(body_path(start, t)), lidar.sensor_pose(body_path(start, t + PERIOD))
         )
@@ -122,8 +132,7 @@ def test_coverage_grows_and_frontiers_exist(flight):
 
 def test_divergence_and_bad_scans_are_rejected_not_mapped():
     w = make_forest("sparse", size=(20.0, 20.0), seed=1)
-    start = np.array([1.0, 3.0])
-    assert not np.any(w.collides(np.array([[1.0 + t, 3.0, 1.5] for t in range(3)]), 0.5))
+    start = clear_start(w, 2.0)
     lidar = Lidar(LidarConfig(points=20_000, fov_v=HEIGHT_OBSERVABLE_FOV_V), w.scene)
     odo = LidarOdometry(OdometryConfig(), lidar.sensor_pose(body_path(start, PERIOD / 2)))
     out = []
@@ -159,7 +168,7 @@ def test_pitched_mount_keeps_height_through_the_extrinsic():
     """A Mid-360 in its default FoV (-7..52 deg) pitched 30 deg nose down sees the ground;
     odometry runs in the sensor frame and body poses come back through the extrinsic."""
     w = make_forest("sparse", size=(20.0, 20.0), seed=0)
-    start = np.array([1.0, 9.5])
+    start = clear_start(w, 6.0)
     lidar = Lidar(LidarConfig(points=20_000, mount_pitch_deg=30.0), w.scene)
     bs = lidar.body_from_sensor
     assert not np.allclose(bs, np.eye(4))
