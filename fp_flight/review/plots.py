@@ -70,10 +70,11 @@ def trajectories(f: Flight, overlaps: list[metrics.Overlap]) -> bytes | None:
     if not any(d.pose_t.size for d in f.drones.values()):
         return None
     fig, ax = plt.subplots(figsize=(7, 7))
-    for d in f.drones.values():
-        if d.map_points.size:
-            pts = d.map_points[:: max(1, len(d.map_points) // 20000)]
-            ax.scatter(pts[:, 0], pts[:, 1], s=0.5, c="0.7", lw=0, zorder=1)
+    maps = [d.map_points for d in f.drones.values() if d.map_points.size]
+    if maps:   # top-down: one dot per occupied (x, y) column of the drones' last maps
+        xy = np.unique(np.round(np.vstack(maps)[:, :2], 1), axis=0)
+        ax.scatter(xy[:, 0], xy[:, 1], s=4.0 if len(xy) < 20000 else 0.8, c="0.6", lw=0,
+                   zorder=1, label="occupied (map)")
     for i, d in sorted(f.drones.items()):
         if d.truth_t.size:
             ax.plot(d.truth[:, 0], d.truth[:, 1], color=_colour(i), lw=1.2,
