@@ -49,6 +49,11 @@ __all__ = ["Agent", "AgentStatus", "Plan", "mount_transform", "pose_matrix"]
 
 NO_TARGET_DONE_S = 5.0
 """A drone with no reachable viewpoint for this long (s) has finished exploring."""
+VISITED_RADIUS = 1.0
+"""Viewpoints within this distance (m) of a target already reached are not chosen again:
+what is still unknown there cannot be seen from there."""
+REACHED_TOLERANCE = 0.4
+"""A target counts as reached within this distance (m)."""
 
 
 def pose_matrix(position: np.ndarray, yaw_deg: float, pitch_deg: float = 0.0) -> np.ndarray:
@@ -147,6 +152,9 @@ class Agent:
         self.start_position = np.array([start.x, start.y, start.z], dtype=float)
         lo, hi = (np.asarray(b, dtype=float) for b in mission.world.bounds())
         self.bounds = (lo, hi)
+        z_lo, z_hi = mission.limits.altitude
+        self.flight_band = (np.array([lo[0], lo[1], z_lo]), np.array([hi[0], hi[1], z_hi]))
+        self.visited = np.zeros((0, 3))
         self.clearance = mission.team.drone_radius + mission.limits.safety_margin
         self.T_body_sensor = mount_transform(mission.sensor.mount_pitch)
         self.map = VoxelMap(voxel=mission.map.voxel, bounds=(lo, hi))
@@ -285,7 +293,7 @@ class Agent:
         t0 = time.perf_counter()
         mp, lim = self.mission.planner, self.mission.limits
         vps = generate_viewpoints(snap.crop, snap.frontiers, snap.directions, self.clearance,
-                                  self.bounds)
+                                  self.flight_band)
         n = len(vps.positions)
         empty = np.zeros(0)
         if n == 0:
@@ -300,6 +308,9 @@ class Agent:
         else:
             scores = greedy_scores(g.distances, gains=g.gains, weights=self.weights)
         scores = np.where(g.gains > 0, scores, -np.inf)
+        if len(self.visited):
+            near = np.linalg.norm(vps.positions[:, None, :] - self.visited[None], axis=2)
+            scores[near.min(axis=1) < VISITED_RADIUS] = -np.inf
         current = self._plan.target if self._plan is not None else None
         best = choose_target(scores, vps.positions, current, self.weights)
         target = path = None
@@ -346,6 +357,13 @@ class Agent:
 
     # ---------------------------------------------------------------- control
     def _control(self, now: int) -> None:
+        plan = self._plan
+        if plan is not None and plan.target is not None and plan.path is not None:
+            # the path ends at the target, or as close to it as the inflated map allows
+            arrived = np.linalg.norm(self.position - plan.path[-1]) < REACHED_TOLERANCE
+            if arrived and not any(np.array_equal(plan.target, v) for v in self.visited):
+                self.visited = np.vstack([self.visited, plan.target])
+                self._next_plan_ns = now  # choose the next target right away
         if self._trajectory is not None:
             sp = self._trajectory.sample(now)
         else:

@@ -93,7 +93,7 @@ class TeamConfig(_Section):
     flavor: Literal["px4", "ardupilot"] = "px4"
     starts: list[StartPose] | None = None
     spacing: float = Field(2.0, gt=0)
-    takeoff_altitude: float = Field(1.5, gt=0)
+    takeoff_altitude: float = Field(0.9, gt=0, description="m above the start")
     drone_radius: float = Field(0.25, gt=0, description="collision radius, m")
 
     @model_validator(mode="after")
@@ -116,9 +116,10 @@ class SensorConfig(_Section):
     """The exploration sensor, as the emulator models it and the agent assumes it.
 
     ``lidar``: Livox Mid-360-like (360 deg horizontal, ``fov_v_min``..``fov_v_max``
-    vertical, non-repetitive pattern). The default FoV, -52..+7 deg, is a Mid-360 mounted
-    upside down (points published in the body-aligned frame): upright (-7..+52) at 1.5 m
-    with a 10 m range it never sees the ground and scan matching loses height.
+    vertical, non-repetitive pattern), upright by default: flown low (see
+    ``limits.altitude``) it sees the ground from about 7 m out, which keeps the height
+    observable for scan matching (at 1.5 m with a 10 m range it would see no ground), and
+    its upward half sees the whole exploration band.
     ``depth``: a depth camera ``fov_h`` x ``fov_v``.
     ``range`` is the maximum range (m); ``axis_range`` optionally limits it per body axis
     (x, y, z), as the paper's flights did. ``mount_pitch`` tilts the sensor down (deg) so
@@ -132,8 +133,8 @@ class SensorConfig(_Section):
     rate: float = Field(10.0, gt=0)
     points: int = Field(20_000, ge=100)
     fov_h: float = Field(360.0, gt=0, le=360)
-    fov_v_min: float = -52.0
-    fov_v_max: float = 7.0
+    fov_v_min: float = -7.0
+    fov_v_max: float = 52.0
     mount_pitch: float = 0.0
     width: int = Field(160, ge=8, description="depth camera image width, px")
     height: int = Field(120, ge=8, description="depth camera image height, px")
@@ -152,10 +153,19 @@ class SensorConfig(_Section):
 class LimitsConfig(_Section):
     """Flight limits that every setpoint obeys (the paper's flights: 1 m/s, 1 m/s^2)."""
 
+    @model_validator(mode="after")
+    def _check(self) -> LimitsConfig:
+        if self.altitude[0] >= self.altitude[1]:
+            raise ValueError("limits.altitude must be (low, high) with low < high")
+        return self
+
     v_max: float = Field(1.0, gt=0, description="m/s")
     a_max: float = Field(1.0, gt=0, description="m/s^2")
     vz_max: float = Field(0.5, gt=0, description="m/s")
     yaw_rate_max: float = Field(45.0, gt=0, description="deg/s")
+    altitude: tuple[float, float] = Field(
+        (0.7, 1.2), description="flight band for viewpoints and paths (world z, m)"
+    )
     setpoint_rate: float = Field(20.0, ge=20, description="Hz")
     safety_margin: float = Field(0.3, ge=0, description="added to the drone radius, m")
     min_separation: float = Field(1.5, gt=0, description="between drones, m")
