@@ -78,8 +78,11 @@ def test_px4_fleet_over_udp(n):
         assert all(v.counters.wrong_target == 0 for v in srv.fleet.vehicles)
         # a command for vehicle 2 sent to vehicle 1's socket is dropped as wrong target
         socks[0].sendto(_request_version(2), srv.links[0].sock.getsockname())
-        time.sleep(0.2)
-        assert srv.fleet.vehicles[0].counters.wrong_target == 1
+        c = srv.fleet.vehicles[0].counters
+        t_end = time.monotonic() + 5
+        while c.wrong_target == 0 and time.monotonic() < t_end:
+            time.sleep(0.02)
+        assert c.wrong_target == 1
     finally:
         srv.stop()
         th.join(5)
