@@ -190,7 +190,7 @@ def _takeoff(v: Vehicle, c: Cmd) -> int:
         v.takeoff_alt = rel
         v.set_mode(v.rules.by_name["AUTO.TAKEOFF"], "command")
         v.takeoff_alt = rel
-        v.hold_pos = list(v.state.pos)
+        v.hold_at(v.state.pos)
         return ACCEPTED
     # ArduCopter: only armed, in GUIDED, and on the ground
     if v.mode.behaviour != "guided":
@@ -203,7 +203,7 @@ def _takeoff(v: Vehicle, c: Cmd) -> int:
         v.counters.out_of_range += 1
         return _refuse(v, f"Takeoff: bad altitude {p7}", FAILED)
     v.target = None
-    v.hold_pos = list(v.state.pos)
+    v.hold_at(v.state.pos)
     v.takeoff_alt = p7
     v.event("takeoff", f"takeoff to {p7:.1f} m")
     return ACCEPTED
@@ -263,9 +263,7 @@ def _reposition(v: Vehicle, c: Cmd) -> int:
     if v.mode.name != spec.name:
         v.set_mode(spec, "command")
     v.target = None
-    v.hold_pos = [n - h[1], e - h[0], z]
-    if math.isfinite(c.p[3]):
-        v.hold_yaw = math.radians(c.p[3])
+    v.hold_at([n - h[1], e - h[0], z], math.radians(c.p[3]) if math.isfinite(c.p[3]) else None)
     return ACCEPTED
 
 

@@ -50,6 +50,8 @@ IDLE_CURRENT_A = 0.4
 
 LANDED = M.MAV_LANDED_STATE_ON_GROUND
 MAX_EVENTS = 1000
+BRAKED_M_S = 0.1
+"""Speed (m/s) below which a braking vehicle takes its position as the hold point."""
 
 
 @dataclass(frozen=True)
@@ -121,6 +123,7 @@ class Vehicle:
         self._armed_since_ns: int | None = None
         self._landed_since_ns: int | None = self.clock.now_ns()
         self.hold_pos = [0.0, 0.0, 0.0]
+        self.braking = False
         self.hold_yaw = self.state.yaw
         self.land_xy = (0.0, 0.0)
         self.takeoff_alt = 0.0
@@ -338,8 +341,7 @@ class Vehicle:
             self.failsafe_active = False
         b = spec.behaviour
         s = self.state
-        self.hold_pos = list(s.pos)
-        self.hold_yaw = s.yaw
+        self.hold_here()
         if b == "guided" and old.behaviour != "guided":
             self.target = None
             self.takeoff_alt = 0.0
@@ -358,8 +360,7 @@ class Vehicle:
         now = self.clock.now_ns()
         self._armed_since_ns = now
         self._landed_since_ns = now
-        self.hold_pos = list(self.state.pos)
-        self.hold_yaw = self.state.yaw
+        self.hold_at(self.state.pos, self.state.yaw)
         if self.mode.behaviour == "takeoff" and self.takeoff_alt <= 0.0:
             self.takeoff_alt = self.params["MIS_TAKEOFF_ALT"]
         self.event("arm", "armed")
@@ -478,14 +479,32 @@ class Vehicle:
             return self.target.demand()
         if b == "guided" and self.target is not None:
             return self.target.demand()
+        if self.braking:
+            if math.hypot(*s.vel) > BRAKED_M_S:
+                return Demand(vel=[0.0, 0.0, 0.0], yaw=self.hold_yaw)
+            self.braking = False
+            self.hold_pos = list(s.pos)
         return Demand(pos=list(self.hold_pos), yaw=self.hold_yaw)
+
+    def hold_here(self) -> None:
+        """Hold where the vehicle comes to rest: brake first, then hold that point."""
+        self.hold_pos = list(self.state.pos)
+        self.hold_yaw = self.state.yaw
+        self.braking = not self.landed
+
+    def hold_at(self, pos_ned: list[float], yaw: float | None = None) -> None:
+        """Hold (fly to) a given LOCAL_NED point."""
+        self.hold_pos = list(pos_ned)
+        if yaw is not None:
+            self.hold_yaw = yaw
+        self.braking = False
 
     def _takeoff_done(self) -> None:
         hold = [self.hold_pos[0], self.hold_pos[1], -self.takeoff_alt]
         self.takeoff_alt = 0.0
         if self.mode.behaviour == "takeoff":
             self.set_mode(self.rules.by_name["AUTO.LOITER"], "takeoff complete")
-        self.hold_pos = hold
+        self.hold_at(hold)
         self.event("takeoff", f"takeoff complete at {-hold[2]:.1f} m")
 
     def _rtl_demand(self) -> Demand:
@@ -568,8 +587,7 @@ class Vehicle:
             if now - self.target.t_ns > p["GUID_TIMEOUT"] * NS:
                 self.counters.guided_timeouts += 1
                 self.target = None
-                self.hold_pos = list(self.state.pos)
-                self.hold_yaw = self.state.yaw
+                self.hold_here()
                 self.event("guided_timeout", "velocity target timed out: stopping")
         if self._pending_failsafe is not None and now >= self._pending_failsafe[0]:
             act = self._pending_failsafe[1]

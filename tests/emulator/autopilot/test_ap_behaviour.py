@@ -321,3 +321,16 @@ def test_gcs_heartbeat_loss_failsafe(lockstep, flavor, params, timeout, mode):
     assert v.mode.name == mode and v.gcs_lost
     gcs.run(0.2, each=beat)
     assert not v.gcs_lost and any(e.text == "GCS link regained" for e in v.pop_events())
+
+
+def test_guided_timeout_brakes_and_holds_where_it_stops(lockstep):
+    v, gcs = lockstep("ardupilot")
+    _fly_ardu(v, gcs)
+    gcs.run(3.0, each=lambda: gcs.setpoint(VEL_ONLY, vel=(2.0, 0, 0)))
+    assert v.state.vel[0] == pytest.approx(2.0, abs=0.05)
+    xs = []
+    gcs.run(8.0, each=lambda: xs.append(v.state.pos[0]))  # no more targets
+    assert v.counters.guided_timeouts == 1
+    assert max(xs) - xs[-1] < 0.05  # stops ahead and stays there, does not fly back
+    assert xs[-1] - xs[0] > 0.5      # it braked from 2 m/s rather than snapping back
+    assert abs(v.state.vel[0]) < 0.02 and xs[-1] == pytest.approx(xs[-20], abs=0.01)
