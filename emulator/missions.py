@@ -95,6 +95,7 @@ class _Drone:
             LidarConfig(points=s.points, rate=s.rate, range=s.range, min_range=s.min_range,
                         fov_v=(s.fov_v_min, s.fov_v_max), mount_pitch_deg=s.mount_pitch,
                         axis_range=s.axis_range, noise=s.noise, dropout=s.dropout,
+                        no_return=s.no_return,
                         seed=mission.seed * 1000 + i),
             world.scene,
         )

@@ -140,6 +140,9 @@ class SensorConfig(_Section):
     height: int = Field(120, ge=8, description="depth camera image height, px")
     noise: float = Field(0.02, ge=0, description="range noise std, m")
     dropout: float = Field(0.0, ge=0, lt=1)
+    no_return: bool = Field(
+        True, description="report rays without a return beyond range, so maps carve free "
+        "space along them (as a driver that knows its firing pattern can)")
 
     @model_validator(mode="after")
     def _check(self) -> SensorConfig:

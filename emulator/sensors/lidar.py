@@ -19,7 +19,12 @@ mount (``mount_pitch_deg`` nose down, then ``mount_roll_deg``) gives
 Returns: no return beyond ``range`` (max range) or below ``min_range``; a per-axis
 limit ``axis_range`` = (x, y, z) drops returns with ``|p_axis| > limit`` in the sensor
 frame (the paper's flights limited x to 10 m); Gaussian range noise ``noise`` (m, std)
-along the ray; each return dropped with probability ``dropout``. Never NaN.
+along the ray; each return dropped with probability ``dropout``. Never NaN. With
+``no_return`` a ray that meets nothing within range is reported as a point at
+``NO_RETURN_FACTOR`` times the range along its direction, as a driver that knows its
+firing pattern can: maps carve free space along it up to the range and never mark it
+occupied, odometry ignores it (it is beyond range). Without it, sky and far rays would
+leave the free space they cross unknown forever.
 
 Height observability: upright at 1.5 m with a 10 m range, the lowest ray (-7 deg) meets
 the ground 12.2 m away, beyond range, so the scan holds no ground and vertical drift of
@@ -40,6 +45,8 @@ import open3d as o3d
 from emulator.sensors.poses import check_pose, interpolate_rays, pose_matrix
 
 GOLDEN = 0.6180339887498949
+NO_RETURN_FACTOR = 2.0
+"""No-return rays (``no_return``) are reported at this multiple of the range."""
 HEIGHT_OBSERVABLE_FOV_V = (-52.0, 7.0)
 """Vertical FoV of an inverted Mid-360 in the body-aligned frame: sees the ground."""
 
@@ -65,6 +72,7 @@ class LidarConfig:
     dropout: float = 0.0
     seed: int = 0
     threads: int = 1
+    no_return: bool = False
 
     def __post_init__(self) -> None:
         lo, hi = self.fov_v
@@ -142,9 +150,12 @@ class Lidar:
         rays[:, 3:] = dirs
         hit = self.scene.cast_rays(o3d.core.Tensor(rays), nthreads=c.threads)
         r = hit["t_hit"].numpy().astype(np.float64)
-        keep = np.isfinite(r) & (r <= c.range)
+        fired = np.ones(len(r), bool)
         if c.dropout > 0.0:
-            keep &= self._rng.random(len(r)) >= c.dropout
+            fired = self._rng.random(len(r)) >= c.dropout
+        missed = fired & ~(np.isfinite(r) & (r <= c.range))
+        keep = fired & ~missed
+        miss_d, miss_t = d[missed], times[missed]
         d, r, times = d[keep], r[keep], times[keep]
         if c.noise > 0.0:
             r = r + self._rng.normal(0.0, c.noise, len(r))
@@ -152,4 +163,10 @@ class Lidar:
         keep = (r >= c.min_range) & (r <= c.range)
         if c.axis_range is not None:
             keep &= np.all(np.abs(pts) <= np.asarray(c.axis_range), axis=1)
-        return pts[keep].astype(np.float32), times[keep].astype(np.float32)
+        pts, times = pts[keep], times[keep]
+        if c.no_return and len(miss_d):
+            pts = np.vstack([pts, miss_d * (c.range * NO_RETURN_FACTOR)])
+            times = np.concatenate([times, miss_t])
+            order = np.argsort(times, kind="stable")
+            pts, times = pts[order], times[order]
+        return pts.astype(np.float32), times.astype(np.float32)
