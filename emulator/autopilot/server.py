@@ -22,7 +22,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from emulator.autopilot.config import Flavor
+from emulator.autopilot.config import Flavor, VehicleConfig
 from emulator.autopilot.fleet import Fleet
 from emulator.autopilot.vehicle import Vehicle
 from emulator.clock import ScaledWallClock
@@ -223,11 +223,17 @@ class ServerStats:
 class Server:
     """The serve loop; ``fleet.callbacks`` is where worlds and LiDARs attach."""
 
-    def __init__(self, opts: ServeOptions, out: Callable[[str], None] | None = None) -> None:
+    def __init__(self, opts: ServeOptions, out: Callable[[str], None] | None = None,
+                 configs: list[VehicleConfig] | None = None) -> None:
         self.opts = opts
         self.clock = ScaledWallClock(opts.speedup)
-        self.fleet = Fleet.build(opts.vehicles, opts.flavor, self.clock, seed=opts.seed,
-                                 signing_key=opts.signing_key)
+        if configs is not None:  # vehicles placed by a world/mission (emulator.lidar_service)
+            if len(configs) != opts.vehicles:
+                raise ValueError(f"{len(configs)} vehicle configs for {opts.vehicles} vehicles")
+            self.fleet = Fleet([Vehicle(c, self.clock) for c in configs], self.clock)
+        else:
+            self.fleet = Fleet.build(opts.vehicles, opts.flavor, self.clock, seed=opts.seed,
+                                     signing_key=opts.signing_key)
         self.sel = selectors.DefaultSelector()
         self.links: list[UdpLink | TcpLink] = []
         self.stats = ServerStats()
@@ -335,8 +341,10 @@ def options_from_args(args: argparse.Namespace) -> ServeOptions:
         quiet=getattr(args, "quiet", False))
 
 
-def serve(args: argparse.Namespace, setup: Callable[[Server], None] | None = None) -> int:
-    """Entry point of ``fp-emulator serve``; ``setup`` may add fleet callbacks (worlds)."""
+def serve(args: argparse.Namespace, setup: Callable[[Server], None] | None = None,
+          configs: list[VehicleConfig] | None = None) -> int:
+    """Entry point of ``fp-emulator serve``; ``setup`` may add fleet callbacks (worlds),
+    ``configs`` place the vehicles (default: ``Fleet.build``'s row)."""
     try:
         opts = options_from_args(args)
     except ValueError as err:
@@ -346,7 +354,7 @@ def serve(args: argparse.Namespace, setup: Callable[[Server], None] | None = Non
         print("fp-emulator serve: note: --world/--forest are not wired to the autopilot "
               "server yet; serving without obstacles", file=sys.stderr)
     try:
-        server = Server(opts)
+        server = Server(opts, configs=configs)
     except OSError as err:
         print(f"fp-emulator serve: cannot open port: {err}", file=sys.stderr)
         return 2
