@@ -157,3 +157,15 @@ def test_height_observable_only_with_the_ground_in_the_fov() -> None:
         pts, _ = lidar.scan(sensor)
         world = pts @ sensor[:3, :3].T + sensor[:3, 3]
         assert np.mean(np.abs(world[:, 2]) < 0.05) > 0.3
+
+
+def test_no_return_rays_are_reported_beyond_range(pole: World) -> None:
+    from emulator.sensors.lidar import NO_RETURN_FACTOR
+
+    cfg = LidarConfig(points=5000, noise=0.0, no_return=True)
+    pts, times = Lidar(cfg, pole.scene).scan(pose_matrix(0.0, 0.0, 1.0))
+    r = np.linalg.norm(pts, axis=1)
+    far = np.isclose(r, cfg.range * NO_RETURN_FACTOR, rtol=1e-5)
+    assert len(pts) == 5000  # every ray reports: a hit on the pole or a no-return
+    assert 0 < np.count_nonzero(~far) < 500 and np.all(r[~far] <= cfg.range)
+    assert np.all(np.diff(times) >= 0) and np.all(np.isfinite(pts))
