@@ -21,9 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from emulator.autopilot import Vehicle, VehicleConfig
+from emulator.cli import UsageError
 from emulator.clock import SimClock
 from emulator.sensors import Lidar, LidarConfig
-from emulator.world import World, make_world
+from emulator.world import GroundTruth, World, WorldError, make_world
 from fp_flight.agent import Agent, pose_matrix
 from fp_flight.logging import LogWriter, mission_message, run_metadata, topics, yaw_quat
 from fp_flight.mission import Mission, load_mission
@@ -32,6 +33,9 @@ from fp_flight.perception.scan_source import QueueScanSource
 from fp_flight.vehicle import LinkConfig, PipeTransport, VehicleLink
 
 NS = 1_000_000_000
+EPOCH_UNIX_S = 1.8e9
+"""The emulated autopilots' wall clock at mission start (SYSTEM_TIME, signing): pinned so
+lockstep runs are byte-for-byte repeatable."""
 
 
 @dataclass
@@ -84,7 +88,8 @@ class _Drone:
         self.vehicle = Vehicle(
             VehicleConfig(flavor=mission.team.flavor, system_id=i + 1,
                           home_enu=(start.x, start.y, start.z), home_yaw_deg=start.yaw,
-                          seed=mission.seed * 100 + i, params=_battery_params(mission)),
+                          seed=mission.seed * 100 + i, params=_battery_params(mission),
+                          epoch_unix_s=EPOCH_UNIX_S),
             clock,
         )
         radius = mission.team.drone_radius
@@ -132,69 +137,108 @@ class _Drone:
         return scan
 
 
+class Lockstep:
+    """A mission stepped on a simulated clock: world, vehicles, LiDARs and agents.
+
+    ``step()`` advances one control tick (1 / setpoint rate) and returns why the mission
+    ended, or None; tests may reach into ``drones`` between steps (a pilot's mode change,
+    a cut link). ``close()`` writes the log and returns the :class:`MissionSummary`.
+    """
+
+    def __init__(self, mission: Mission, out_dir: Path, progress: bool = False,
+                 mission_text: str = "") -> None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        self.mission = mission
+        self.out_dir = out_dir
+        self.log_path = out_dir / f"{mission.name}.mcap"
+        self.world = build_world(mission)
+        self.truth = self.world.ground_truth(mission.map.voxel)
+        self.clock = SimClock()
+        self.log = LogWriter(self.log_path,
+                             metadata=run_metadata(mission, mission_text, mode="lockstep"))
+        self.log.message(topics.MISSION, 0, mission_message(mission))
+        self.drones = [_Drone(mission, i, self.world, self.clock, self.log)
+                       for i in range(mission.team.count)]
+        self.dt_ns = int(NS / mission.limits.setpoint_rate)
+        self.scan_ns = int(NS / mission.sensor.rate)
+        self.limit_ns = int(mission.success.time_limit * NS)
+        self._next_scan, self._next_truth = self.scan_ns, 0
+        self.curve: list[tuple[float, float]] = []
+        self.coverage = 0.0
+        self.t_target: float | None = None
+        self.reason = "time limit"
+        self.linked = [True] * len(self.drones)
+        self._bar = _Progress(mission, progress)
+        self._wall0 = time.perf_counter()
+
+    def step(self) -> str | None:
+        """One control tick of the whole fleet; the reason the mission ended, or None."""
+        if self.clock.now_ns() >= self.limit_ns:
+            return "time limit"
+        self.clock.advance(self.dt_ns)
+        now = self.clock.now_ns()
+        for d, linked in zip(self.drones, self.linked, strict=True):
+            d.vehicle.step(self.dt_ns / NS)
+            if linked:
+                d.pump()
+        if now >= self._next_scan:
+            self._next_scan += self.scan_ns
+            for d in self.drones:
+                d.scans.push(d.scan(now))
+        for d, linked in zip(self.drones, self.linked, strict=True):
+            d.agent.step()
+            if linked:
+                d.pump()
+        if now < self._next_truth:
+            return None
+        self._next_truth += NS
+        self.coverage = _log_truth(self.log, now, self.drones, self.truth)
+        self.curve.append((now / NS, self.coverage))
+        self._bar.update(now, self.coverage)
+        if self.coverage >= self.mission.success.coverage:
+            self.t_target = now / NS
+            return "coverage reached"
+        if any(d.vehicle.truth.crashed for d in self.drones):
+            return "collision"
+        if all(d.agent.status.exploring_done for d in self.drones):
+            return "nothing reachable left to explore"
+        return None
+
+    def run(self) -> MissionSummary:
+        """Step until the mission ends, then close."""
+        try:
+            while (reason := self.step()) is None:
+                pass
+            self.reason = reason
+        finally:
+            summary = self.close()
+        return summary
+
+    def close(self) -> MissionSummary:
+        """Close the log, write ``<name>.summary.json`` and return the summary."""
+        self._bar.close()
+        self.log.close()
+        summary = _summarise(self.mission, self.drones, self.clock.now_ns() / NS,
+                             time.perf_counter() - self._wall0, self.coverage, self.t_target,
+                             self.reason, self.curve, self.log_path)
+        path = self.out_dir / f"{self.mission.name}.summary.json"
+        path.write_text(json.dumps(asdict(summary), indent=2))
+        return summary
+
+
 def run_mission(mission: Mission, out_dir: Path, progress: bool = True,
                 mission_text: str = "") -> MissionSummary:
     """Run a mission in lockstep and write ``<name>.mcap`` and ``<name>.summary.json``."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    log_path = out_dir / f"{mission.name}.mcap"
-    world = build_world(mission)
-    truth = world.ground_truth(mission.map.voxel)
-    clock = SimClock()
-    log = LogWriter(log_path, metadata=run_metadata(mission, mission_text, mode="lockstep"))
-    log.message(topics.MISSION, 0, mission_message(mission))
-    drones = [_Drone(mission, i, world, clock, log) for i in range(mission.team.count)]
-    dt_ns = int(NS / mission.limits.setpoint_rate)
-    scan_ns = int(NS / mission.sensor.rate)
-    next_scan, next_truth = scan_ns, 0
-    limit_ns = int(mission.success.time_limit * NS)
-    curve: list[tuple[float, float]] = []
-    t_target: float | None = None
-    coverage = 0.0
-    reason = "time limit"
-    bar = _Progress(mission, progress)
-    wall0 = time.perf_counter()
-    try:
-        while clock.now_ns() < limit_ns:
-            clock.advance(dt_ns)
-            now = clock.now_ns()
-            for d in drones:
-                d.vehicle.step(dt_ns / NS)
-                d.pump()
-            if now >= next_scan:
-                next_scan += scan_ns
-                for d in drones:
-                    d.scans.push(d.scan(now))
-            for d in drones:
-                d.agent.step()
-                d.pump()
-            if now >= next_truth:
-                next_truth += NS
-                coverage = _log_truth(log, now, drones, truth)
-                curve.append((now / NS, coverage))
-                bar.update(now, coverage)
-                if coverage >= mission.success.coverage:
-                    t_target, reason = now / NS, "coverage reached"
-                    break
-                if any(d.vehicle.truth.crashed for d in drones):
-                    reason = "collision"
-                    break
-                if all(d.agent.status.exploring_done for d in drones):
-                    reason = "nothing reachable left to explore"
-                    break
-    finally:
-        bar.close()
-        log.close()
-    wall = time.perf_counter() - wall0
-    summary = _summarise(mission, drones, clock.now_ns() / NS, wall, coverage, t_target,
-                         reason, curve, log_path)
-    (out_dir / f"{mission.name}.summary.json").write_text(json.dumps(asdict(summary), indent=2))
-    return summary
+    return Lockstep(mission, out_dir, progress, mission_text).run()
 
 
-def _log_truth(log: LogWriter, now: int, drones: list[_Drone], truth) -> float:
-    """Log ground-truth poses and coverage; return the team's coverage (0..1)."""
+def _log_truth(log: LogWriter, now: int, drones: list[_Drone], truth: GroundTruth) -> float:
+    """Log ground-truth poses, autopilot events and coverage; return the team's coverage."""
     per = []
     for d in drones:
+        for ev in d.vehicle.pop_events():
+            level = "error" if ev.kind in ("crash", "failsafe", "error", "battery") else "info"
+            log.text(ev.t_ns, level, f"autopilot{ev.system_id}", ev.text, drone=d.id)
         t = d.vehicle.truth
         log.pose(topics.truth_pose(d.id), now, t.position_enu,
                  yaw_quat(np.radians(t.yaw_deg)))
@@ -274,16 +318,19 @@ def run_cli(args) -> int:
         overrides.append(f"seed={args.seed}")
     mission = load_mission(args.mission, overrides)
     text = Path(args.mission).read_text(encoding="utf-8")
-    if args.realtime:
-        from emulator.realtime import run_realtime
+    try:
+        if args.realtime:
+            from emulator.realtime import run_realtime
 
-        summary = run_realtime(mission, Path(args.out), progress=not args.quiet)
-    else:
-        summary = run_mission(mission, Path(args.out), progress=not args.quiet,
-                              mission_text=text)
+            summary = run_realtime(mission, Path(args.out), progress=not args.quiet)
+        else:
+            summary = run_mission(mission, Path(args.out), progress=not args.quiet,
+                                  mission_text=text)
+    except WorldError as err:
+        raise UsageError(f"{args.mission}: world: {err}") from None
     print_summary(summary)
     return 0 if summary.success else 1
 
 
-__all__ = ["MissionSummary", "run_mission", "run_cli", "print_summary", "build_world"]
+__all__ = ["Lockstep", "MissionSummary", "build_world", "print_summary", "run_cli", "run_mission"]
 
