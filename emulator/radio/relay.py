@@ -1,0 +1,245 @@
+"""A UDP relay between real sockets that applies the :class:`RadioModel`.
+
+Addressing (no routing header): drone ``j`` is reached at ``relay.address_for(j)``, one
+relay socket per drone. A datagram arriving at the socket of ``j`` from drone ``i``'s
+endpoint (the address its own socket is bound to, given as ``endpoints[i]``) is traffic
+``i -> j``; if the model delivers it, the relay sends it on to ``endpoints[j]`` from the
+socket of ``i``, so the receiver sees each peer at ``address_for(peer)``: give drone
+``i`` the peers ``[relay.address_for(j) for j != i]``. Datagrams from unknown addresses
+or addressed to their own sender are dropped and counted. The relay never looks inside
+a datagram (it does not authenticate anything; the drones do).
+
+Stepping: :meth:`RadioRelay.step` takes the time (ns, any clock) and the true positions,
+reads every pending datagram (stamped as sent at that time), applies the model and sends
+what is due. In lockstep call it once per tick after the agents have stepped: delivery
+times are then quantised to ticks, and the same traffic and seed give the same outcome.
+For real time, :class:`RelayThread` steps it on a wall clock.
+"""
+
+from __future__ import annotations
+
+import heapq
+import select
+import socket
+import threading
+from collections import Counter
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from emulator.radio.model import NS_PER_S, RadioModel
+
+Address = tuple[str, int]
+Positions = Mapping[int, Any] | np.ndarray
+"""Drone id -> (3,) true position in world metres (a mapping, or an (N, 3) array by id)."""
+
+
+@dataclass
+class RelayLinkStats:
+    """Counters of link ``src -> dst``: datagrams in, forwarded and dropped by reason."""
+
+    src: int
+    dst: int
+    packets_in: int = 0
+    bytes_in: int = 0
+    forwarded: int = 0
+    bytes_forwarded: int = 0
+    dropped: Counter[str] = field(default_factory=Counter)
+
+
+@dataclass
+class _Link:
+    rng: np.random.Generator
+    busy_until_ns: int = 0
+    stats: RelayLinkStats | None = None
+
+
+class RadioRelay:
+    """See the module docstring. ``endpoints``: drone id -> the (host, port) its socket is
+    bound to. ``base_port``: relay socket of drone j on ``base_port + j`` (0: ephemeral)."""
+
+    def __init__(self, endpoints: Mapping[int, Address], model: RadioModel,
+                 host: str = "127.0.0.1", base_port: int = 0, rcvbuf: int = 1 << 22) -> None:
+        self.model = model
+        self.endpoints = {int(i): (str(a[0]), int(a[1])) for i, a in endpoints.items()}
+        self._by_addr = {a: i for i, a in self.endpoints.items()}
+        self._socks: dict[int, socket.socket] = {}
+        try:
+            for i in sorted(self.endpoints):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                self._socks[i] = s
+                s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
+                s.bind((host, base_port + i if base_port else 0))
+                s.setblocking(False)
+        except OSError:
+            self.close()
+            raise
+        self._links: dict[tuple[int, int], _Link] = {}
+        self._pending: list[tuple[int, int, int, int, bytes]] = []  # (due, n, src, dst, data)
+        self._n = 0
+        self.unknown_sender = 0
+        self.tx_errors = 0
+
+    def address_for(self, drone: int) -> Address:
+        """Where to send datagrams for ``drone`` (and where its datagrams come from)."""
+        host, port = self._socks[drone].getsockname()[:2]
+        return host, port
+
+    def peers_of(self, drone: int) -> list[Address]:
+        """The peer list to give drone ``drone``."""
+        return [self.address_for(j) for j in sorted(self._socks) if j != drone]
+
+    def sockets(self) -> list[socket.socket]:
+        return [self._socks[i] for i in sorted(self._socks)]
+
+    def close(self) -> None:
+        for s in self._socks.values():
+            s.close()
+
+    def __enter__(self) -> RadioRelay:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def in_flight(self) -> int:
+        """Datagrams accepted by the model and not yet delivered."""
+        return len(self._pending)
+
+    def next_due_ns(self) -> int | None:
+        """When the next accepted datagram is due (None: nothing in flight)."""
+        return self._pending[0][0] if self._pending else None
+
+    def stats(self) -> list[RelayLinkStats]:
+        """Per-link counters, by (src, dst)."""
+        return [lk.stats for _, lk in sorted(self._links.items()) if lk.stats is not None]
+
+    def dropped(self) -> Counter[str]:
+        total: Counter[str] = Counter()
+        for s in self.stats():
+            total.update(s.dropped)
+        if self.unknown_sender:
+            total["unknown_sender"] += self.unknown_sender
+        return total
+
+    def _link(self, src: int, dst: int) -> _Link:
+        lk = self._links.get((src, dst))
+        if lk is None:
+            lk = self._links[(src, dst)] = _Link(self.model.link_rng(src, dst),
+                                                 stats=RelayLinkStats(src, dst))
+        return lk
+
+    def step(self, now_ns: int, positions: Positions) -> int:
+        """Read pending datagrams, apply the model at ``now_ns`` with ``positions``, send
+        what is due; returns the number of datagrams delivered."""
+        for dst in sorted(self._socks):
+            sock = self._socks[dst]
+            while True:
+                try:
+                    data, addr = sock.recvfrom(65536)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError:
+                    continue
+                src = self._by_addr.get((addr[0], addr[1]))
+                if src is None:
+                    self.unknown_sender += 1
+                    continue
+                self._admit(src, dst, data, int(now_ns), positions)
+        return self._deliver(int(now_ns))
+
+    def _admit(self, src: int, dst: int, data: bytes, now: int, positions: Positions) -> None:
+        lk = self._link(src, dst)
+        st = lk.stats
+        assert st is not None
+        st.packets_in += 1
+        st.bytes_in += len(data)
+        m = self.model
+        if src == dst:
+            st.dropped["self"] += 1
+            return
+        if not m.in_range(_position(positions, src), _position(positions, dst)):
+            st.dropped["out_of_range"] += 1
+            return
+        if m.loss > 0 and lk.rng.random() < m.loss:
+            st.dropped["lost"] += 1
+            return
+        start = max(now, lk.busy_until_ns)
+        if start - now > m.max_queue_s * NS_PER_S:
+            st.dropped["queue_full"] += 1
+            return
+        lk.busy_until_ns = start + m.airtime_ns(len(data))
+        due = lk.busy_until_ns + int(m.latency_s * NS_PER_S)
+        self._n += 1
+        heapq.heappush(self._pending, (due, self._n, src, dst, data))
+
+    def _deliver(self, now: int) -> int:
+        n = 0
+        while self._pending and self._pending[0][0] <= now:
+            _, _, src, dst, data = heapq.heappop(self._pending)
+            st = self._links[(src, dst)].stats
+            assert st is not None
+            try:
+                self._socks[src].sendto(data, self.endpoints[dst])
+            except OSError:
+                self.tx_errors += 1
+                st.dropped["tx_error"] += 1
+                continue
+            st.forwarded += 1
+            st.bytes_forwarded += len(data)
+            n += 1
+        return n
+
+
+def _position(positions: Positions, i: int) -> np.ndarray | None:
+    if isinstance(positions, np.ndarray):
+        return positions[i] if 0 <= i < len(positions) else None
+    p = positions.get(i)
+    return None if p is None else np.asarray(p, float)
+
+
+class RelayThread:
+    """Steps a relay in real time: waits on its sockets (at most ``period_s``, or until the
+    next delivery is due) and calls ``step(clock.now_ns(), positions())``. ``clock``: any
+    object with ``now_ns()`` (e.g. ``emulator.clock.ScaledWallClock``)."""
+
+    def __init__(self, relay: RadioRelay, clock: Any, positions: Callable[[], Positions],
+                 period_s: float = 0.002) -> None:
+        self.relay = relay
+        self.clock = clock
+        self.positions = positions
+        self.period_s = float(period_s)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="radio-relay", daemon=True)
+        self.error: BaseException | None = None
+
+    def start(self) -> RelayThread:
+        self._thread.start()
+        return self
+
+    def stop(self, timeout: float = 2.0) -> None:
+        self._stop.set()
+        self._thread.join(timeout)
+
+    def __enter__(self) -> RelayThread:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def _run(self) -> None:
+        socks: Sequence[socket.socket] = self.relay.sockets()
+        try:
+            while not self._stop.is_set():
+                wait = self.period_s
+                due = self.relay.next_due_ns()
+                if due is not None:
+                    speed = getattr(self.clock, "speedup", 1.0)
+                    wait = min(wait, max(0.0, (due - self.clock.now_ns()) / NS_PER_S / speed))
+                select.select(socks, [], [], wait)
+                self.relay.step(self.clock.now_ns(), self.positions())
+        except BaseException as exc:  # surfaced to the owner through .error
+            self.error = exc
