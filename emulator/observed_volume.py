@@ -1,0 +1,94 @@
+"""Ground-truth coverage from what the sensors saw, for runs whose maps live elsewhere.
+
+In a real-time mission the agents' maps are inside other processes, so the emulator
+measures coverage itself: :class:`ObservedVolume` marks every ground-truth voxel that a
+scan's rays traverse, from each ray's origin to its return (or to the maximum range for
+a ray without one), sampled every ``voxel / 2`` along the ray, vectorised with numpy.
+That is what an ideal onboard map carving free space along rays and marking hits would
+know; :meth:`coverage` scores it with the ground truth's own ``coverage``.
+
+Frames: world ENU metres, the ground truth's voxel lattice (voxel ``floor(p / voxel)``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from emulator.world import GroundTruth
+
+CHUNK_SAMPLES = 1 << 20
+"""Ray samples processed at once (bounds the temporary arrays to ~12 MB)."""
+
+
+class ObservedVolume:
+    """The set of ground-truth voxels the rays have crossed (module doc).
+
+    ``max_range`` (m) caps every ray (no-return points lie beyond it). Non-finite rays
+    are dropped and counted in ``dropped``.
+    """
+
+    def __init__(self, truth: GroundTruth, max_range: float) -> None:
+        self.truth = truth
+        self.max_range = float(max_range)
+        self.seen = np.zeros(truth.grid.size, bool)
+        self.rays = 0
+        self.dropped = 0
+        self._shape = np.asarray(truth.grid.shape)
+        self._strides = np.array([truth.grid.shape[1] * truth.grid.shape[2],
+                                  truth.grid.shape[2], 1])
+
+    def add_rays(self, origins: np.ndarray, points: np.ndarray) -> None:
+        """Mark the voxels along rays from ``origins`` ((N, 3) or one (3,)) to ``points``
+        (N, 3), world metres, each ray capped at ``max_range``."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        org = np.broadcast_to(np.asarray(origins, dtype=np.float64).reshape(-1, 3), pts.shape)
+        d = pts - org
+        length = np.linalg.norm(d, axis=1)
+        ok = np.isfinite(length) & np.all(np.isfinite(org), axis=1)
+        self.dropped += int(np.count_nonzero(~ok))
+        org, d, length = org[ok], d[ok], length[ok]
+        self.rays += len(length)
+        if not len(length):
+            return
+        # grid voxel units, float32: voxel (i, j, k) spans [i, i+1) x [j, j+1) x [k, k+1);
+        # samples every half voxel from the origin, the last one exactly at the ray's end
+        inv = 1.0 / self.truth.voxel
+        o = (org * inv - self.truth.origin_index).astype(np.float32)
+        unit = (d / np.maximum(length, 1e-12)[:, None]).astype(np.float32)
+        length = (np.minimum(length, self.max_range) * inv).astype(np.float32)
+        offsets = np.arange(int(np.ceil(length.max() * 2.0)) + 1, dtype=np.float32) * 0.5
+        index_type = np.int32 if self.seen.size < 2**31 else np.int64
+        per = max(1, CHUNK_SAMPLES // len(offsets))
+        for a in range(0, len(length), per):
+            b = a + per
+            t = np.minimum(offsets[None, :], length[a:b, None])
+            idx = np.zeros(t.shape, index_type)
+            inside = np.ones(t.shape, bool)
+            for axis in range(3):
+                c = np.floor(o[a:b, axis, None] + unit[a:b, axis, None] * t).astype(index_type)
+                inside &= (c >= 0) & (c < self._shape[axis])
+                idx += c * self._strides[axis]
+            self.seen[idx[inside]] = True
+
+    def centers(self) -> np.ndarray:
+        """World centres (M, 3) of the voxels observed so far."""
+        return _centers(self.truth, self.seen)
+
+    def coverage(self) -> float:
+        """Ground-truth coverage (0..1) of the observed voxels."""
+        return float(self.truth.coverage(self.centers()))
+
+
+def team_coverage(volumes: list[ObservedVolume]) -> float:
+    """Ground-truth coverage (0..1) of what any of ``volumes`` (one ground truth) saw."""
+    seen = np.logical_or.reduce([v.seen for v in volumes])
+    truth = volumes[0].truth
+    return float(truth.coverage(_centers(truth, seen)))
+
+
+def _centers(truth: GroundTruth, seen: np.ndarray) -> np.ndarray:
+    ijk = np.column_stack(np.unravel_index(np.flatnonzero(seen), truth.grid.shape))
+    return (ijk + truth.origin_index + 0.5) * truth.voxel
+
+
+__all__ = ["ObservedVolume", "team_coverage"]

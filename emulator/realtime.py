@@ -1,0 +1,361 @@
+"""Real-time missions: ``fp-emulator run MISSION.toml --realtime``.
+
+Part of the mission harness (with :mod:`emulator.missions`, the only modules that join
+``emulator`` and ``fp_flight``). Everything runs as it would on a test bench:
+
+- the fleet server of ``fp-emulator serve`` in a thread of this process, with the
+  mission's world, start poses, LiDAR and battery (the lockstep harness's settings),
+  on free ports: PX4 vehicle i sends MAVLink to udp 127.0.0.1:P+i, ArduPilot vehicle i
+  listens on tcp 127.0.0.1:P+10 i; scans of vehicle i go to udp 127.0.0.1:S+i;
+- one ``fp-flight fly`` process per drone (``sys.executable -m fp_flight.cli fly``),
+  connected with ``udpin://127.0.0.1:P+i`` (or ``tcp://127.0.0.1:P+10 i``) and
+  ``--lidar udp://127.0.0.1:S+i``, given the resolved mission (overrides applied) as
+  ``DIR/<name>.mission.toml``; each writes ``DIR/<name>-uav{i}.mcap`` and its console
+  output to ``DIR/<name>-uav{i}.txt``;
+- ground truth in the emulator: the agents' maps live in other processes, so coverage
+  is what the sensors observed (:class:`~emulator.observed_volume.ObservedVolume`, one
+  per drone, fed by every sweep on a worker thread), logged at 1 Hz with the true poses
+  (``/truth/uav{i}/pose``, ``/truth/coverage``) to ``DIR/<name>-truth.mcap``.
+
+Mission time starts when every agent is up (its scan port is bound); the run ends when
+team coverage reaches the target, the time limit passes, a drone crashes or every agent
+has exited. The agents are then stopped with SIGTERM (they land and disarm) and
+``DIR/<name>.summary.json`` is written like the lockstep one (commanded speed,
+acceleration and FP latency read from the agents' logs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import queue
+import random
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import tomli_w
+
+from emulator.autopilot.server import ServeOptions, Server
+from emulator.autopilot.vehicle import Vehicle
+from emulator.lidar_service import LidarService, StartPose, WorldSetup, mesh_bounds
+from emulator.missions import NS, MissionSummary, _battery_params, _Progress, build_world
+from emulator.observed_volume import ObservedVolume, team_coverage
+from emulator.sensors import LidarConfig
+from fp_flight.logging import LogReader, LogWriter, mission_message, run_metadata, topics, yaw_quat
+from fp_flight.mission import Mission, MissionError, load_mission
+
+AGENT_START_TIMEOUT_S = 90.0
+"""Wall seconds the agents get to import and bind their ports."""
+LAND_TIMEOUT_S = 40.0
+"""Wall seconds an agent gets after SIGTERM to land, disarm and exit before SIGKILL."""
+TRUTH_PERIOD_NS = NS
+PORT_RANGE = (20_000, 60_000)
+
+
+def world_setup(mission: Mission, scan_base_port: int) -> WorldSetup:
+    """The emulator side of a mission: world, starts, LiDAR (as the lockstep harness
+    sets them up), battery and collision radius; scans to 127.0.0.1:scan_base_port+i."""
+    s = mission.sensor
+    lidar = LidarConfig(points=s.points, rate=s.rate, range=s.range, min_range=s.min_range,
+                        fov_v=(s.fov_v_min, s.fov_v_max), fov_h=s.fov_h,
+                        mount_pitch_deg=s.mount_pitch, axis_range=s.axis_range, noise=s.noise,
+                        dropout=s.dropout, no_return=s.no_return, seed=mission.seed * 1000)
+    starts = [StartPose(p.x, p.y, p.z, p.yaw) for p in mission.team.start_poses()]
+    return WorldSetup(build_world(mission), starts, lidar, mission.team.drone_radius,
+                      _battery_params(mission), vehicle_seed=mission.seed * 100,
+                      scan_base_port=scan_base_port)
+
+
+def mission_world_setup(path: str, args: argparse.Namespace) -> WorldSetup:
+    """``fp-emulator serve --mission M.toml [--forest D | --world MESH]``: the mission's
+    world, starts and sensor. Sets ``args.vehicles`` and ``args.flavor`` from the team
+    (MissionError if ``--vehicles`` disagrees with it)."""
+    overrides: list[str] = []
+    if args.forest:
+        overrides += ["world.kind=forest", f"world.density={args.forest}"]
+    if args.world:
+        overrides += ["world.kind=mesh", f"world.mesh={json.dumps(str(args.world))}"]
+    mission = load_mission(path, overrides)
+    if mission.world.kind == "mesh" and args.world and mission.world.bounds_min is None:
+        lo, hi = mesh_bounds(args.world)
+        mission = load_mission(path, overrides + [f"world.bounds_min={list(lo)}",
+                                                  f"world.bounds_max={list(hi)}"])
+    if args.vehicles is not None and args.vehicles != mission.team.count:
+        raise MissionError(f"--vehicles {args.vehicles}: {path} has team.count = "
+                           f"{mission.team.count}")
+    args.vehicles = mission.team.count
+    args.flavor = args.flavor or mission.team.flavor
+    return world_setup(mission, args.scan_base_port)
+
+
+@dataclass
+class _Agent:
+    """One ``fp-flight fly`` process."""
+
+    id: int
+    proc: subprocess.Popen
+    log: Path
+    console: Path
+
+    @property
+    def exited(self) -> bool:
+        return self.proc.poll() is not None
+
+
+@dataclass
+class _Truth:
+    """Per-sweep ground truth, fed from the server thread, processed on its own thread."""
+
+    volumes: list[ObservedVolume]
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    inbox: queue.Queue = field(default_factory=queue.Queue)
+
+    def push(self, drone: int, stamp_ns: int, origins: np.ndarray, points: np.ndarray) -> None:
+        self.inbox.put((drone, origins, points))
+
+    def run(self) -> None:
+        while (item := self.inbox.get()) is not None:
+            drone, origins, points = item
+            with self.lock:
+                self.volumes[drone].add_rays(origins, points)
+
+    def coverage(self) -> tuple[float, list[float]]:
+        """Team coverage and each drone's (0..1)."""
+        with self.lock:
+            return team_coverage(self.volumes), [v.coverage() for v in self.volumes]
+
+
+class _PathLength:
+    """Fleet callback: distance flown by each vehicle (true position, airborne only), m."""
+
+    def __init__(self, vehicles: list[Vehicle]) -> None:
+        self.metres = [0.0] * len(vehicles)
+        self._last = [np.asarray(v.truth.position_enu, float) for v in vehicles]
+
+    def __call__(self, vehicles: list[Vehicle], t_ns: int) -> None:
+        for i, v in enumerate(vehicles):
+            t = v.truth
+            p = np.asarray(t.position_enu, float)
+            if not t.landed:
+                self.metres[i] += float(np.linalg.norm(p - self._last[i]))
+            self._last[i] = p
+
+
+def _free_base(n: int, stride: int, kind: int) -> int:
+    """A port P with P + stride * i (i < n) free on 127.0.0.1 for ``kind`` sockets."""
+    rng = random.Random()
+    for _ in range(200):
+        base = rng.randrange(PORT_RANGE[0], PORT_RANGE[1] - stride * n)
+        socks = []
+        try:
+            for i in range(n):
+                s = socket.socket(socket.AF_INET, kind)
+                socks.append(s)
+                s.bind(("127.0.0.1", base + stride * i))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise OSError("no free port range on 127.0.0.1")
+
+
+def _udp_bound(port: int) -> bool:
+    """Whether some socket is bound to UDP ``port`` (Linux: /proc/net/udp)."""
+    want = f":{port:04X}"
+    try:
+        with open("/proc/net/udp", encoding="ascii") as f:
+            return any(line.split()[1].endswith(want) for line in f.readlines()[1:])
+    except OSError:
+        return True  # cannot tell: assume it is
+
+
+def _write_mission(mission: Mission, path: Path) -> None:
+    data = mission.model_dump(mode="python", exclude_none=True)
+    path.write_text(tomli_w.dumps(data), encoding="utf-8")
+
+
+def _spawn(mission: Mission, i: int, connect: str, lidar: str, mission_file: Path,
+           out_dir: Path) -> _Agent:
+    console = out_dir / f"{mission.name}-uav{i}.txt"
+    cmd = [sys.executable, "-m", "fp_flight.cli", "fly", "--connect", connect,
+           "--lidar", lidar, "--id", str(i), "--mission", str(mission_file),
+           "--out", str(out_dir)]
+    with open(console, "wb") as out:
+        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, start_new_session=True)
+    return _Agent(i, proc, out_dir / f"{mission.name}-uav{i}.mcap", console)
+
+
+def _stop_agents(agents: list[_Agent]) -> None:
+    """SIGTERM (the agents land and exit), then SIGKILL whoever is still up."""
+    for a in agents:
+        if not a.exited:
+            a.proc.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + LAND_TIMEOUT_S
+    for a in agents:
+        try:
+            a.proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            a.proc.kill()
+            a.proc.wait()
+
+
+def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> MissionSummary:
+    """Run ``mission`` in real time (module doc); writes ``<name>-truth.mcap``, the
+    agents' logs and ``<name>.summary.json`` in ``out_dir``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    n, flavor = mission.team.count, mission.team.flavor
+    px4 = flavor == "px4"
+    setup = world_setup(mission, _free_base(n, 1, socket.SOCK_DGRAM))
+    truth = _Truth([ObservedVolume(setup.world.ground_truth(mission.map.voxel),
+                                   mission.sensor.range) for _ in range(n)])
+    mav_base = _free_base(n, 1 if px4 else 10, socket.SOCK_DGRAM if px4 else socket.SOCK_STREAM)
+    mission_file = out_dir / f"{mission.name}.mission.toml"
+    _write_mission(mission, mission_file)
+    agents = [_spawn(mission, i,
+                     f"udpin://127.0.0.1:{mav_base + i}" if px4
+                     else f"tcp://127.0.0.1:{mav_base + 10 * i}",
+                     f"udp://127.0.0.1:{setup.scan_port(i)}", mission_file, out_dir)
+              for i in range(n)]
+    server: Server | None = None
+    service: LidarService | None = None
+    threads: list[threading.Thread] = []
+    log_path = out_dir / f"{mission.name}-truth.mcap"
+    log = LogWriter(log_path, metadata=run_metadata(
+        mission, _text(mission), mode="realtime", agents=" ".join(a.log.name for a in agents)))
+    log.message(topics.MISSION, 0, mission_message(mission))
+    bar = _Progress(mission, progress)
+    wall0 = time.perf_counter()
+    curve: list[tuple[float, float]] = []
+    coverage, t_target, reason, now_s = 0.0, None, "time limit", 0.0
+    try:
+        _await_agents(agents, setup)
+        server = Server(ServeOptions(vehicles=n, flavor=flavor, base_port=mav_base,
+                                     seed=mission.seed, status_interval=0, quiet=True),
+                        configs=setup.vehicle_configs(flavor))
+        service = LidarService(setup, server.fleet.vehicles, server.clock, [truth.push])
+        service.attach(server.fleet)
+        path = _PathLength(server.fleet.vehicles)
+        server.fleet.callbacks.append(path)
+        threads = [threading.Thread(target=server.run, name="fleet", daemon=True),
+                   threading.Thread(target=truth.run, name="truth", daemon=True)]
+        for t in threads:
+            t.start()
+        limit_ns = int(mission.success.time_limit * NS)
+        next_ns = TRUTH_PERIOD_NS
+        while True:
+            while (now := server.clock.now_ns()) < next_ns:
+                time.sleep(min(0.05, (next_ns - now) / NS))
+            next_ns += TRUTH_PERIOD_NS
+            coverage, per = truth.coverage()
+            _log_truth(log, now, server.fleet.vehicles, coverage, per)
+            now_s = now / NS
+            curve.append((now_s, coverage))
+            bar.update(now, coverage)
+            if coverage >= mission.success.coverage:
+                t_target, reason = now_s, "coverage reached"
+                break
+            if any(v.truth.crashed for v in server.fleet.vehicles):
+                reason = "collision"
+                break
+            if all(a.exited for a in agents):
+                reason = ("nothing reachable left to explore"
+                          if all(a.proc.returncode == 0 for a in agents)
+                          else "agents exited (see " + agents[0].console.name + ")")
+                break
+            if now >= limit_ns:
+                break
+    finally:
+        _stop_agents(agents)
+        bar.close()
+        crashed = 0
+        if server is not None:
+            crashed = sum(int(v.truth.crashed) for v in server.fleet.vehicles)
+            server.stop()
+        truth.inbox.put(None)
+        for t in threads:
+            t.join(timeout=10.0)
+        if server is not None:
+            server.close()
+        if service is not None:
+            service.close()
+        log.close()
+    wall = time.perf_counter() - wall0
+    summary = MissionSummary(
+        mission=mission.name, seed=mission.seed,
+        success=t_target is not None and crashed == 0, reason=reason,
+        sim_time_s=now_s, wall_time_s=wall, speed_x=now_s / max(wall, 1e-9),
+        coverage=coverage, time_to_target_s=t_target, coverage_curve=curve,
+        path_length_m=path.metres if server is not None else [0.0] * n,
+        collisions=crashed, log=str(log_path), **_from_agent_logs(agents))
+    (out_dir / f"{mission.name}.summary.json").write_text(json.dumps(asdict(summary), indent=2))
+    return summary
+
+
+def _text(mission: Mission) -> str:
+    try:
+        return Path(mission.source).read_text(encoding="utf-8") if mission.source else ""
+    except OSError:
+        return ""
+
+
+def _await_agents(agents: list[_Agent], setup: WorldSetup) -> None:
+    """Wait until every agent has bound its scan port (it is connected and listening)."""
+    deadline = time.monotonic() + AGENT_START_TIMEOUT_S
+    waiting = {a.id for a in agents}
+    while waiting:
+        for a in agents:
+            if a.exited:
+                last = a.console.read_text(errors="replace").strip().splitlines()
+                raise RuntimeError(f"agent uav{a.id} exited with code {a.proc.returncode} "
+                                   f"before the mission started: {last[-1] if last else ''}")
+        waiting = {i for i in waiting if not _udp_bound(setup.scan_port(i))}
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"agents {sorted(waiting)} did not start within "
+                               f"{AGENT_START_TIMEOUT_S:.0f} s")
+        time.sleep(0.1)
+
+
+def _log_truth(log: LogWriter, now: int, vehicles: list[Vehicle], team: float,
+               per: list[float]) -> None:
+    for i, v in enumerate(vehicles):
+        t = v.truth
+        log.pose(topics.truth_pose(i), now, t.position_enu, yaw_quat(np.radians(t.yaw_deg)))
+    log.message(topics.TRUTH_COVERAGE, now, {"team": team, "per_drone": per})
+
+
+def _from_agent_logs(agents: list[_Agent]) -> dict:
+    """Max commanded speed and acceleration, FP latency median/p95, from the agents' logs
+    (setpoints and FP steps; a missing or damaged log contributes what it holds)."""
+    vmax = amax = 0.0
+    lat: list[float] = []
+    for a in agents:
+        if not a.log.is_file():
+            continue
+        prev: tuple[int, np.ndarray] | None = None
+        for m in LogReader(a.log).messages({topics.uav(a.id, "setpoint"), topics.uav(a.id, "fp")}):
+            msg = m.json()
+            if m.topic.endswith("/fp"):
+                lat.append(float(msg["latency_ms"]))
+                continue
+            v = np.asarray(msg["velocity"], dtype=float)
+            vmax = max(vmax, float(np.linalg.norm(v)))
+            if prev is not None and m.log_time_ns > prev[0]:
+                dt = (m.log_time_ns - prev[0]) / NS
+                amax = max(amax, float(np.linalg.norm(v - prev[1])) / dt)
+            prev = (m.log_time_ns, v)
+    return {"max_speed_cmd": vmax, "max_accel_cmd": amax,
+            "fp_latency_ms_median": float(np.median(lat)) if lat else None,
+            "fp_latency_ms_p95": float(np.percentile(lat, 95)) if lat else None}
+
+
+__all__ = ["mission_world_setup", "run_realtime", "world_setup"]
