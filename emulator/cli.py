@@ -17,11 +17,28 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fp-emulator", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
 
-    serve = sub.add_parser("serve", help="serve N emulated autopilots over MAVLink")
-    serve.add_argument("--vehicles", type=int, default=1)
-    serve.add_argument("--flavor", choices=["px4", "ardupilot"], default="px4")
+    serve = sub.add_parser(
+        "serve", help="serve N emulated autopilots over MAVLink",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="ports (vehicle i = 0..N-1):\n"
+               "  PX4        vehicle i sends MAVLink to udp 127.0.0.1:(base 14540)+i and\n"
+               "             answers whoever talks to it (udpin://0.0.0.0:14540)\n"
+               "  ArduPilot  vehicle i is a TCP server on 127.0.0.1:(base 5760)+10*i\n"
+               "  LiDAR      with a world, vehicle i's scans go as UDP to\n"
+               "             127.0.0.1:(scan base 7400)+i (fp-flight fly --lidar\n"
+               "             udp://127.0.0.1:7400); wire format: emulator/sensors/stream.py\n"
+               "with a world, an airborne vehicle touching an obstacle crashes (disarms)")
+    serve.add_argument("--vehicles", type=int, default=None,
+                       help="number of vehicles (default 1, or the mission's team)")
+    serve.add_argument("--flavor", choices=["px4", "ardupilot"], default=None,
+                       help="autopilot flavour (default px4, or the mission's)")
     serve.add_argument("--world", default=None, help="mesh file (PLY/OBJ/STL) of the world")
-    serve.add_argument("--forest", choices=["sparse", "mid", "dense", "multi"], default=None)
+    serve.add_argument("--forest", choices=["sparse", "mid", "dense", "multi"], default=None,
+                       help="a generated forest (50 m x 50 m, or the mission's size)")
+    serve.add_argument("--mission", default=None,
+                       help="mission file (TOML): world, start poses, sensor and team from it")
+    serve.add_argument("--scan-base-port", type=int, default=7400,
+                       help="UDP port of vehicle 0's LiDAR scans (vehicle i: +i)")
     serve.add_argument("--speedup", type=float, default=1.0)
     serve.add_argument("--duration", type=float, default=None,
                        help="stop after this many simulated seconds (default: run until ^C)")
@@ -51,9 +68,9 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.command == "serve":
-            from emulator.autopilot.server import serve
+            from emulator.lidar_service import serve_cli
 
-            return serve(args)
+            return serve_cli(args)
         from emulator.missions import run_cli
 
         return run_cli(args)
