@@ -37,9 +37,11 @@ def fly(args: argparse.Namespace) -> int:
     log = LogWriter(out / f"{mission.name}-uav{args.id}.mcap",
                     metadata={"mission": mission.model_dump_json(), "seed": str(mission.seed),
                               "drone": str(args.id), "connect": args.connect})
+    lim = mission.limits
     link = VehicleLink(transport, clock, LinkConfig(
         start_enu=(start.x, start.y, start.z), start_yaw_deg=start.yaw,
-        takeoff_altitude=mission.team.takeoff_altitude))
+        takeoff_altitude=mission.team.takeoff_altitude,
+        speed_limits=(lim.v_max, lim.a_max, lim.vz_max)))
     agent = Agent(mission, args.id, link, scans, clock, log, background=True)
 
     stop = {"now": False}
