@@ -3,8 +3,9 @@ from the true positions, applied by a UDP relay between the agents' real sockets
 
 Lockstep::
 
-    relay = RadioRelay({i: comms[i].address for i in ids}, RadioModel(range_m=20, seed=s))
-    # drone i: TeamComms(..., listen=addr_i, peers=relay.peers_of(i))
+    relay = RadioRelay(ids, RadioModel(range_m=20.0, seed=seed))
+    # drone i: TeamComms(i, key, ("127.0.0.1", 0), relay.peers_of(i), clock, budget, map)
+    relay.set_endpoint(i, comms_i.address)
     every tick: step agents; relay.step(clock.now_ns(), {i: true_position(i)})
 
 Real time: ``RelayThread(relay, ScaledWallClock(), positions_fn).start()``.

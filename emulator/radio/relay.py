@@ -5,9 +5,11 @@ relay socket per drone. A datagram arriving at the socket of ``j`` from drone ``
 endpoint (the address its own socket is bound to, given as ``endpoints[i]``) is traffic
 ``i -> j``; if the model delivers it, the relay sends it on to ``endpoints[j]`` from the
 socket of ``i``, so the receiver sees each peer at ``address_for(peer)``: give drone
-``i`` the peers ``[relay.address_for(j) for j != i]``. Datagrams from unknown addresses
-or addressed to their own sender are dropped and counted. The relay never looks inside
-a datagram (it does not authenticate anything; the drones do).
+``i`` the peers ``relay.peers_of(i)``. Endpoints can be given at construction or
+later with :meth:`RadioRelay.set_endpoint` (the relay's ports exist first, so the
+drones can be configured with them before they bind their own sockets). Datagrams
+from unknown addresses or addressed to their own sender are dropped and counted. The
+relay never looks inside a datagram (it authenticates nothing; the drones do).
 
 Stepping: :meth:`RadioRelay.step` takes the time (ns, any clock) and the true positions,
 reads every pending datagram (stamped as sent at that time), applies the model and sends
@@ -23,7 +25,7 @@ import select
 import socket
 import threading
 from collections import Counter
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -57,17 +59,19 @@ class _Link:
 
 
 class RadioRelay:
-    """See the module docstring. ``endpoints``: drone id -> the (host, port) its socket is
-    bound to. ``base_port``: relay socket of drone j on ``base_port + j`` (0: ephemeral)."""
+    """See the module docstring. ``drones``: the ids, or id -> the (host, port) the drone's
+    socket is bound to. ``base_port``: relay socket of drone j on ``base_port + j``
+    (0: ephemeral ports)."""
 
-    def __init__(self, endpoints: Mapping[int, Address], model: RadioModel,
+    def __init__(self, drones: Iterable[int] | Mapping[int, Address], model: RadioModel,
                  host: str = "127.0.0.1", base_port: int = 0, rcvbuf: int = 1 << 22) -> None:
         self.model = model
-        self.endpoints = {int(i): (str(a[0]), int(a[1])) for i, a in endpoints.items()}
-        self._by_addr = {a: i for i, a in self.endpoints.items()}
+        self.endpoints: dict[int, Address] = {}
+        self._by_addr: dict[Address, int] = {}
+        ids = sorted(int(i) for i in drones)
         self._socks: dict[int, socket.socket] = {}
         try:
-            for i in sorted(self.endpoints):
+            for i in ids:
                 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
                 self._socks[i] = s
                 s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
@@ -76,11 +80,25 @@ class RadioRelay:
         except OSError:
             self.close()
             raise
+        if isinstance(drones, Mapping):
+            for i, a in drones.items():
+                self.set_endpoint(int(i), a)
         self._links: dict[tuple[int, int], _Link] = {}
         self._pending: list[tuple[int, int, int, int, bytes]] = []  # (due, n, src, dst, data)
         self._n = 0
         self.unknown_sender = 0
         self.tx_errors = 0
+
+    def set_endpoint(self, drone: int, address: Sequence[Any]) -> None:
+        """The (host, port) drone ``drone``'s socket is bound to."""
+        if drone not in self._socks:
+            raise ValueError(f"drone {drone} has no relay socket")
+        old = self.endpoints.get(drone)
+        if old is not None:
+            self._by_addr.pop(old, None)
+        a = (str(address[0]), int(address[1]))
+        self.endpoints[drone] = a
+        self._by_addr[a] = drone
 
     def address_for(self, drone: int) -> Address:
         """Where to send datagrams for ``drone`` (and where its datagrams come from)."""
@@ -182,8 +200,12 @@ class RadioRelay:
             _, _, src, dst, data = heapq.heappop(self._pending)
             st = self._links[(src, dst)].stats
             assert st is not None
+            dest = self.endpoints.get(dst)
+            if dest is None:
+                st.dropped["no_endpoint"] += 1
+                continue
             try:
-                self._socks[src].sendto(data, self.endpoints[dst])
+                self._socks[src].sendto(data, dest)
             except OSError:
                 self.tx_errors += 1
                 st.dropped["tx_error"] += 1

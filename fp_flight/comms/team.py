@@ -193,7 +193,7 @@ class _CutIn:
 
 class TeamComms:
     """See the module docstring. ``peers``: addresses to send to, either a list (peer ids
-    are learned from authenticated datagrams, and a peer's deltas go to the address its
+    are learned from authenticated datagrams: a peer's deltas go to the listed address its
     datagrams come from) or ``{id: address}``. ``map``: the drone's map (own layer id =
     ``drone_id``); None exchanges status, targets and viewpoints only."""
 
@@ -263,6 +263,19 @@ class TeamComms:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def add_peer(self, address: Address, peer_id: int | None = None) -> None:
+        """Also send to ``address`` (a peer bound after this link was made); with
+        ``peer_id``, that peer's deltas go there."""
+        a = _addr(address)
+        if a not in self._addresses:
+            self._addresses.append(a)
+        if peer_id is not None and int(peer_id) != self.id:
+            peer = self.peers.get(int(peer_id))
+            if peer is None:
+                self.peers[int(peer_id)] = PeerState(int(peer_id), a)
+            else:
+                peer.address = a
+
     def set_status(self, status: PeerStatus) -> None:
         """The status to send every ``status_period_s`` (``map_version`` and ``acks`` are
         filled in by the link)."""
@@ -277,9 +290,7 @@ class TeamComms:
         now = self.clock.now_ns()
         s = replace(self._status, map_version=self.map.version if self.map is not None else 0,
                     acks={p.id: p.have for p in self.peers.values() if p.have > 0})
-        payload = encode_status(s)
-        for a in self._addresses:
-            self._send(a, MsgType.STATUS, payload, now)
+        self._broadcast(MsgType.STATUS, encode_status(s), now)
         self._next_status_ns = now + int(self.config.status_period_s * NS_PER_S)
 
     def send_target(self, position: np.ndarray | None, yaw_deg: float = 0.0) -> None:
@@ -287,8 +298,7 @@ class TeamComms:
         now = self.clock.now_ns()
         payload = encode_target(PeerTarget(None if position is None else
                                            np.asarray(position, float), float(yaw_deg)))
-        for a in self._addresses:
-            self._send(a, MsgType.TARGET, payload, now)
+        self._broadcast(MsgType.TARGET, payload, now)
 
     def send_viewpoints(self, viewpoints: ViewpointSet) -> None:
         """Queue the viewpoints (the ``max_viewpoints`` of highest gain) for every peer,
@@ -383,14 +393,27 @@ class TeamComms:
         peer = self.peers.get(sender)
         if peer is None:
             peer = self.peers[sender] = PeerState(sender, None)
-        if not self._fixed:
+        if not self._fixed and peer.address != addr and addr in self._addresses:
             peer.address = addr
+            self._adopt_stats(f"{addr[0]}:{addr[1]}", f"uav{sender}")
         if not peer.alive:
             kind = PeerKind.JOINED if peer.last_heard_ns is None else PeerKind.BACK
             out.append(PeerMessage(sender, kind, now, now))
             peer.alive = True
         peer.last_heard_ns = now
         return peer
+
+    def _adopt_stats(self, old: str, new: str) -> None:
+        """Fold the counters kept under an address into the peer's label once known."""
+        s = self._stats.pop(old, None)
+        if s is None:
+            return
+        link = self._link(new)
+        link.bytes_tx += s.bytes_tx
+        link.bytes_rx += s.bytes_rx
+        link.packets_tx += s.packets_tx
+        link.packets_rx += s.packets_rx
+        link.dropped.update(s.dropped)
 
     def _dispatch(self, peer: PeerState, d: Datagram, now: int, out: list[PeerMessage]) -> None:
         if d.type is MsgType.STATUS:
@@ -461,34 +484,38 @@ class TeamComms:
                 return f"uav{p.id}"
         return f"{addr[0]}:{addr[1]}"
 
-    def _send(self, addr: Address, type_: MsgType, payload: bytes, now: int,
-              gated: bool = False) -> bool:
-        """Send one datagram, charged to the budget; when ``gated``, only if the tokens
-        are there (False: not sent)."""
-        n = len(payload) + OVERHEAD
-        if gated:
-            if not self.bucket.try_take(n, now):
-                return False
-        else:
-            self.bucket.charge(n, now)
-        self._transmit(addr, type_, payload, now)
+    def _send(self, addr: Address, type_: MsgType, payload: bytes, now: int) -> bool:
+        """Send one datagram if the budget has the tokens (False: not sent)."""
+        if not self.bucket.try_take(len(payload) + OVERHEAD, now):
+            return False
+        self._transmit([addr], type_, payload, now)
         return True
 
-    def _transmit(self, addr: Address, type_: MsgType, payload: bytes, now: int) -> None:
-        """Seal and send one datagram (no budget); socket refusals are counted."""
+    def _broadcast(self, type_: MsgType, payload: bytes, now: int, charged: bool = True
+                   ) -> None:
+        """One sealed datagram (one sequence number) to every peer address, as a WiFi
+        broadcast; charged to the budget per copy unless already paid for."""
+        if charged:
+            self.bucket.charge((len(payload) + OVERHEAD) * len(self._addresses), now)
+        self._transmit(self._addresses, type_, payload, now)
+
+    def _transmit(self, addrs: list[Address], type_: MsgType, payload: bytes, now: int
+                  ) -> None:
+        """Seal once and send to ``addrs`` (no budget); socket refusals are counted."""
         self._seq += 1
         data = seal(self._key, type_, self.id, self._seq, now, payload)
-        link = self._link(self._label_of(addr))
-        try:
-            self._sock.sendto(data, addr)
-        except OSError as exc:
-            if exc.errno not in (errno.EAGAIN, errno.ECONNREFUSED, errno.ENOBUFS,
-                                 errno.EHOSTUNREACH, errno.ENETUNREACH, errno.EPERM):
-                raise
-            link.dropped[TX_ERROR] += 1
-            return
-        link.packets_tx += 1
-        link.bytes_tx += len(data)
+        for addr in addrs:
+            link = self._link(self._label_of(addr))
+            try:
+                self._sock.sendto(data, addr)
+            except OSError as exc:
+                if exc.errno not in (errno.EAGAIN, errno.ECONNREFUSED, errno.ENOBUFS,
+                                     errno.EHOSTUNREACH, errno.ENETUNREACH, errno.EPERM):
+                    raise
+                link.dropped[TX_ERROR] += 1
+                continue
+            link.packets_tx += 1
+            link.bytes_tx += len(data)
 
     def _chunks(self, kind: BlobKind, parts: list[bytes], base: int, cut: int) -> list[bytes]:
         self._blob_id = (self._blob_id + 1) & 0xFFFFFFFF
@@ -532,8 +559,7 @@ class TeamComms:
             need = (len(chunk) + OVERHEAD) * len(self._addresses)
             if not self.bucket.try_take(need, now):
                 return
-            for a in self._addresses:
-                self._transmit(a, MsgType.CHUNK, chunk, now)
+            self._broadcast(MsgType.CHUNK, chunk, now, charged=False)
             self._vp_queue.popleft()
         if self.map is None:
             return
@@ -550,7 +576,7 @@ class TeamComms:
             self._rr = (self._rr + 1) % len(busy)
             p = busy[self._rr]
             assert p.address is not None
-            if not self._send(p.address, MsgType.CHUNK, p.queue[0], now, gated=True):
+            if not self._send(p.address, MsgType.CHUNK, p.queue[0], now):
                 return
             p.queue.popleft()
             if not p.queue:
