@@ -36,6 +36,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -195,16 +196,23 @@ def _spawn(mission: Mission, i: int, connect: str, lidar: str, mission_file: Pat
     return _Agent(i, proc, out_dir / f"{mission.name}-uav{i}.mcap", console)
 
 
-def _stop_agents(agents: list[_Agent]) -> None:
-    """SIGTERM (the agents land and exit), then SIGKILL whoever is still up."""
+def _stop_agents(agents: list[_Agent], each_second: Callable[[], None] | None) -> None:
+    """SIGTERM (the agents land and exit), then SIGKILL whoever is still up after
+    ``LAND_TIMEOUT_S``; ``each_second`` runs about once a second meanwhile."""
     for a in agents:
         if not a.exited:
             a.proc.send_signal(signal.SIGTERM)
     deadline = time.monotonic() + LAND_TIMEOUT_S
+    while not all(a.exited for a in agents) and time.monotonic() < deadline:
+        if each_second is not None:
+            each_second()
+        for a in agents:
+            try:
+                a.proc.wait(timeout=1.0 / len(agents))
+            except subprocess.TimeoutExpired:
+                pass
     for a in agents:
-        try:
-            a.proc.wait(timeout=max(0.1, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
+        if not a.exited:
             a.proc.kill()
             a.proc.wait()
 
@@ -233,8 +241,8 @@ def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> Miss
     log = LogWriter(log_path, metadata=run_metadata(
         mission, _text(mission), mode="realtime", agents=" ".join(a.log.name for a in agents)))
     log.message(topics.MISSION, 0, mission_message(mission))
-    bar = _Progress(mission, progress)
-    wall0 = time.perf_counter()
+    bar: _Progress | None = None
+    wall0 = wall1 = time.perf_counter()
     curve: list[tuple[float, float]] = []
     coverage, t_target, reason, now_s = 0.0, None, "time limit", 0.0
     try:
@@ -250,6 +258,7 @@ def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> Miss
                    threading.Thread(target=truth.run, name="truth", daemon=True)]
         for t in threads:
             t.start()
+        bar, wall0 = _Progress(mission, progress), time.perf_counter()
         limit_ns = int(mission.success.time_limit * NS)
         next_ns = TRUTH_PERIOD_NS
         while True:
@@ -275,8 +284,11 @@ def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> Miss
             if now >= limit_ns:
                 break
     finally:
-        _stop_agents(agents)
-        bar.close()
+        wall1 = time.perf_counter()
+        if bar is not None:
+            bar.close()
+        _stop_agents(agents, None if server is None else lambda: _log_truth(
+            log, server.clock.now_ns(), server.fleet.vehicles, *truth.coverage()))
         crashed = 0
         if server is not None:
             crashed = sum(int(v.truth.crashed) for v in server.fleet.vehicles)
@@ -289,7 +301,7 @@ def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> Miss
         if service is not None:
             service.close()
         log.close()
-    wall = time.perf_counter() - wall0
+    wall = wall1 - wall0
     summary = MissionSummary(
         mission=mission.name, seed=mission.seed,
         success=t_target is not None and crashed == 0, reason=reason,

@@ -1,0 +1,149 @@
+"""Real-time missions and the emulator's world/LiDAR service.
+
+- ``ObservedVolume``: rays mark the ground-truth voxels they cross (origin -> end or
+  range), bad rays are dropped and counted.
+- ``LidarService`` on a fleet: sweeps at the sensor rate over real UDP into the agent's
+  ``UdpScanSource``, world-frame points on the returns, collision checks installed.
+- ``fp-emulator run --realtime`` (subprocess): the server in-process, the agent as its own
+  ``fp-flight fly`` process, the summary and all logs written, the agent landed at the end.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from emulator.autopilot.fleet import Fleet
+from emulator.autopilot.vehicle import Vehicle
+from emulator.clock import SimClock
+from emulator.lidar_service import LidarService, StartPose, WorldSetup
+from emulator.observed_volume import ObservedVolume, team_coverage
+from emulator.sensors import LidarConfig
+from emulator.world import make_world
+from fp_flight.logging import LogReader
+from fp_flight.perception.scan_source import UdpScanSource
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def world():
+    return make_world("forest", density="sparse", size=(12.0, 12.0), seed=0)
+
+
+@pytest.fixture(scope="module")
+def truth(world):
+    return world.ground_truth(0.2)
+
+
+def _free_spot(world, z: float = 1.0) -> np.ndarray:
+    for x in np.arange(1.0, 11.0, 0.25):
+        p = np.array([x, 6.0, z])
+        if not world.collides(p, 2.5):
+            return p
+    raise AssertionError("no clear spot")
+
+
+def test_observed_volume_marks_voxels_along_rays(truth, world) -> None:
+    vol = ObservedVolume(truth, max_range=2.0)
+    o = _free_spot(world)
+    vol.add_rays(o, (o + [1.0, 0.0, 0.0])[None])
+    seen = vol.centers()
+    # the voxels of the segment along +x, no more
+    assert len(seen) == 6  # 1 m at 0.2 m voxels (start voxel + 5)
+    assert np.allclose(seen[:, 1:], np.floor(o[1:] / 0.2) * 0.2 + 0.1)
+    before = vol.coverage()
+    # a ray far beyond range stops at max_range; NaN rays are dropped and counted
+    vol.add_rays(np.array([o, o]), np.array([o + [0.0, 50.0, 0.0], [np.nan, 0.0, 0.0]]))
+    assert vol.dropped == 1 and vol.rays == 2
+    ys = vol.centers()[:, 1]
+    assert ys.max() == pytest.approx(np.floor((o[1] + 2.0) / 0.2) * 0.2 + 0.1)
+    assert vol.coverage() > before
+    other = ObservedVolume(truth, max_range=2.0)
+    other.add_rays(o, (o + [0.0, 0.0, 0.4])[None])
+    assert team_coverage([vol, other]) > max(vol.coverage(), other.coverage())
+
+
+def test_lidar_service_streams_sweeps_and_installs_collisions(world) -> None:
+    o = _free_spot(world, 1.0)  # home on a 1 m platform: from z = 0 the rays see nothing
+    source = UdpScanSource(("127.0.0.1", 0))
+    setup = WorldSetup(world, [StartPose(*o)], LidarConfig(points=2000, no_return=True),
+                       scan_base_port=source.port)
+    clock = SimClock()
+    vehicles = [Vehicle(c, clock) for c in setup.vehicle_configs("px4")]
+    fleet = Fleet(vehicles, clock)
+    seen: list[tuple[int, np.ndarray, np.ndarray]] = []
+    service = LidarService(setup, vehicles, clock,
+                           [lambda i, t, org, pts: seen.append((t, org, pts))])
+    service.attach(fleet)
+    try:
+        for _ in range(50):  # 1 s at 50 Hz
+            clock.advance(20_000_000)
+            fleet.step(0.02)
+        deadline = time.monotonic() + 5.0
+        scans = []
+        while len(scans) < 10 and time.monotonic() < deadline:
+            scans += source.poll()
+            time.sleep(0.02)
+    finally:
+        service.close()
+        source.close()
+    assert service.sweeps == 10 and service.errors == 0  # 10 Hz on the emulator clock
+    assert len(scans) == 10 and len(seen) == 10
+    assert [s.stamp_ns for s in scans] == [t for t, _, _ in seen]
+    assert scans[1].stamp_ns - scans[0].stamp_ns == 100_000_000
+    # the world-frame points lie on surfaces within range (or are no-return points)
+    _, org, pts = seen[-1]
+    r = np.linalg.norm(pts - org, axis=1)
+    ret = pts[r <= 10.0]
+    dist = world.scene.compute_distance(np.asarray(ret, np.float32)).numpy()
+    assert len(ret) > 100 and np.median(dist) < 0.05
+    # collision checks are wired to the world: a trunk centre collides, the start does not
+    trunk = np.array([*world.trunks[0, :2], 1.0])
+    assert world.collides(trunk, setup.drone_radius)
+    assert vehicles[0]._collision is not None
+    assert vehicles[0]._collision(trunk) and not vehicles[0]._collision(o)
+
+
+@pytest.mark.timeout(150)
+def test_run_realtime_completes_and_writes_summary_and_logs(tmp_path: Path) -> None:
+    mission = tmp_path / "rt.toml"
+    mission.write_text("""\
+name = "rt"
+[world]
+kind = "forest"
+density = "sparse"
+size = [12.0, 12.0]
+[sensor]
+points = 4000
+[success]
+coverage = 0.85
+time_limit = 60.0
+""")
+    out = tmp_path / "out"
+    res = subprocess.run(
+        [sys.executable, "-m", "emulator.cli", "run", str(mission), "--realtime", "--quiet",
+         "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=140)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "SUCCESS" in res.stdout
+    s = json.loads((out / "rt.summary.json").read_text())
+    assert s["success"] and s["reason"] == "coverage reached"
+    assert s["coverage"] >= 0.85 and 0 < s["time_to_target_s"] <= 60.0
+    assert s["collisions"] == 0 and s["path_length_m"][0] > 0.5
+    assert 0 < s["max_speed_cmd"] <= 1.0 + 1e-6
+    curve = np.array(s["coverage_curve"])
+    assert np.all(np.diff(curve[:, 1]) >= 0)  # observed voxels are never forgotten
+    truth = LogReader(out / "rt-truth.mcap")
+    topics = [m.topic for m in truth.messages()]
+    assert not truth.truncated
+    assert "/truth/coverage" in topics and "/truth/uav0/pose" in topics
+    agent = LogReader(out / "rt-uav0.mcap")
+    states = [m.json() for m in agent.messages({"/uav0/state"})]
+    assert any(st["mode"] == "OFFBOARD" for st in states)
+    assert states[-1]["landed"] and not states[-1]["armed"]  # SIGTERM -> landed
