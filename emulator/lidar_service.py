@@ -23,6 +23,7 @@ import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 import open3d as o3d
@@ -180,10 +181,12 @@ def cli_world_setup(args: argparse.Namespace) -> WorldSetup:
 
 def mesh_bounds(path: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Axis-aligned bounds (min, max corners, m) of a mesh file; WorldError if unusable."""
+    if not Path(path).is_file():
+        raise WorldError(f"{path}: no such mesh file")
     mesh = o3d.io.read_triangle_mesh(str(path))
     v = np.asarray(mesh.vertices)
     if len(v) == 0 or not np.all(np.isfinite(v)):
-        raise WorldError(f"{path}: no usable vertices (missing file or not a mesh?)")
+        raise WorldError(f"{path}: no usable vertices (not a mesh Open3D can read?)")
     lo, hi = v.min(axis=0), v.max(axis=0)
     hi = np.maximum(hi, lo + 0.1)  # a flat mesh still bounds a volume
     return tuple(float(c) for c in lo), tuple(float(c) for c in hi)

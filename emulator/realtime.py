@@ -247,6 +247,9 @@ def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> Miss
     coverage, t_target, reason, now_s = 0.0, None, "time limit", 0.0
     try:
         _await_agents(agents, setup)
+    except RuntimeError as err:
+        reason = str(err)
+    else:
         server = Server(ServeOptions(vehicles=n, flavor=flavor, base_port=mav_base,
                                      seed=mission.seed, status_interval=0, quiet=True),
                         configs=setup.vehicle_configs(flavor))

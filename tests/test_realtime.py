@@ -147,3 +147,47 @@ time_limit = 60.0
     states = [m.json() for m in agent.messages({"/uav0/state"})]
     assert any(st["mode"] == "OFFBOARD" for st in states)
     assert states[-1]["landed"] and not states[-1]["armed"]  # SIGTERM -> landed
+
+
+def test_serve_world_without_mission_forest_and_mesh(tmp_path: Path) -> None:
+    import argparse
+
+    import open3d as o3d
+
+    from emulator.lidar_service import cli_world_setup
+
+    args = argparse.Namespace(world=None, forest="sparse", vehicles=2, seed=0,
+                              scan_base_port=7500)
+    setup = cli_world_setup(args)
+    xyz = np.array([[s.x, s.y, 1.0] for s in setup.starts])
+    assert not np.any(setup.world.collides(xyz, 0.5))
+    assert np.linalg.norm(xyz[1] - xyz[0]) >= 2.0 - 1e-9
+    assert [setup.scan_port(i) for i in range(2)] == [7500, 7501]
+    floor = o3d.geometry.TriangleMesh.create_box(8.0, 6.0, 0.1).translate((0.0, 0.0, -0.1))
+    pillar = o3d.geometry.TriangleMesh.create_box(0.5, 0.5, 3.0).translate((4.0, 3.0, 0.0))
+    path = tmp_path / "room.ply"
+    o3d.io.write_triangle_mesh(str(path), floor + pillar)
+    args.world, args.forest, args.vehicles = str(path), None, 1
+    setup = cli_world_setup(args)
+    assert np.allclose(setup.world.lo, [0.0, 0.0, -0.1])  # the mesh's bounding box
+    assert np.allclose(setup.world.hi, [8.0, 6.0, 3.0])
+    assert (setup.starts[0].x, setup.starts[0].y) == (1.0, 1.0)
+
+
+@pytest.mark.timeout(60)
+def test_serve_bad_world_or_mission_exits_2_with_one_line(tmp_path: Path) -> None:
+    mission = tmp_path / "m.toml"
+    mission.write_text("[team]\ncount = 1\n")
+    cases = [
+        (["--world", str(tmp_path / "missing.ply")], "missing.ply"),
+        (["--mission", str(tmp_path / "missing.toml")], "missing.toml"),
+        (["--mission", str(mission), "--vehicles", "3"], "team.count"),
+        (["--forest", "sparse", "--scan-base-port", "70000"], "--scan-base-port"),
+    ]
+    for args, names in cases:
+        res = subprocess.run([sys.executable, "-m", "emulator.cli", "serve", *args,
+                              "--duration", "1"], cwd=ROOT, capture_output=True, text=True,
+                             timeout=30)
+        lines = res.stderr.strip().splitlines()
+        assert res.returncode == 2, (args, res.stderr)
+        assert len(lines) == 1 and names in lines[0], (args, res.stderr)
