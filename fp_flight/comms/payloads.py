@@ -17,6 +17,7 @@ from fp_flight.fp.merge import ViewpointSet
 
 _STATUS = struct.Struct("<3d3ffqBB")  # position, velocity, yaw, map version, flags, len(phase)
 _ACK = struct.Struct("<Hq")
+_PARTIAL = struct.Struct("<HIH")  # peer, blob id, number of parts; then a bitmap
 _TARGET = struct.Struct("<B3df")
 CHUNK_HEAD = struct.Struct("<BIHHHHqq")
 _VP_HEAD = struct.Struct("<I")
@@ -28,7 +29,9 @@ _DONE = 2
 @dataclass(frozen=True)
 class PeerStatus:
     """A drone's pose and status. ``acks[j]``: the version of drone j's map up to which
-    the sender has merged everything j had (j's deltas are cut from there)."""
+    the sender has merged everything j had (j's deltas are cut from there).
+    ``partial[j]`` = (blob id, number of parts, parts received) of the delta cut from j
+    the sender is still missing parts of (j resends only those)."""
 
     position: np.ndarray
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
@@ -38,6 +41,7 @@ class PeerStatus:
     map_version: int = 0
     exploring_done: bool = False
     acks: dict[int, int] = field(default_factory=dict)
+    partial: dict[int, tuple[int, int, frozenset[int]]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -79,8 +83,15 @@ def encode_status(s: PeerStatus) -> bytes:
                         int(s.map_version), flags, len(phase))
     target = b"" if s.target is None else struct.pack("<3d", *np.asarray(s.target, float))
     acks = sorted(s.acks.items())[:255]
-    return b"".join([head, phase, target, bytes([len(acks)]),
-                     *(_ACK.pack(int(k), int(v)) for k, v in acks)])
+    partial = sorted(s.partial.items())[:255]
+    out = [head, phase, target, bytes([len(acks)]),
+           *(_ACK.pack(int(k), int(v)) for k, v in acks), bytes([len(partial)])]
+    for peer, (blob, n_parts, done) in partial:
+        bits = np.zeros(n_parts, bool)
+        bits[[i for i in done if 0 <= i < n_parts]] = True
+        out += [_PARTIAL.pack(int(peer), int(blob), int(n_parts)),
+                np.packbits(bits, bitorder="little").tobytes()]
+    return b"".join(out)
 
 
 def decode_status(b: bytes) -> PeerStatus:
@@ -100,16 +111,33 @@ def decode_status(b: bytes) -> PeerStatus:
         raise ValueError("status truncated")
     n_acks = b[off]
     off += 1
-    if len(b) != off + n_acks * _ACK.size:
-        raise ValueError("status length does not match its acks")
-    acks = dict(_ACK.iter_unpack(b[off:]))
+    if len(b) < off + n_acks * _ACK.size + 1:
+        raise ValueError("status truncated in its acks")
+    acks = dict(_ACK.iter_unpack(b[off:off + n_acks * _ACK.size]))
+    off += n_acks * _ACK.size
+    n_partial = b[off]
+    off += 1
+    partial = {}
+    for _ in range(n_partial):
+        if len(b) < off + _PARTIAL.size:
+            raise ValueError("status truncated in its partial cuts")
+        peer, blob, n_parts = _PARTIAL.unpack_from(b, off)
+        off += _PARTIAL.size
+        n_bytes = -(-n_parts // 8)
+        if len(b) < off + n_bytes:
+            raise ValueError("status truncated in its partial cuts")
+        bits = np.unpackbits(np.frombuffer(b, np.uint8, n_bytes, off), bitorder="little")
+        off += n_bytes
+        partial[peer] = (blob, n_parts, frozenset(np.flatnonzero(bits[:n_parts]).tolist()))
+    if off != len(b):
+        raise ValueError("status has trailing bytes")
     arr = np.array(vals, float)
     if not np.all(np.isfinite(arr)) or (target is not None and not np.all(np.isfinite(target))):
         raise ValueError("status has non-finite numbers")
     if version < 0 or any(v < 0 for v in acks.values()):
         raise ValueError("status has a negative version")
     return PeerStatus(arr[:3], arr[3:6], float(arr[6]), phase, target, int(version),
-                      bool(flags & _DONE), acks)
+                      bool(flags & _DONE), acks, partial)
 
 
 def encode_target(t: PeerTarget) -> bytes:

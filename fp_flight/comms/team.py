@@ -15,9 +15,12 @@ parts of at most ``blocks_per_part`` blocks (each a complete zstd-compressed
 :class:`~fp_flight.perception.map_delta.MapDelta`, merged on arrival) and parts into
 datagram-sized chunks. When all parts of a cut ``(base, cut]`` arrived and the receiver
 already had ``base``, its ack becomes ``cut`` and it sends its status at once. A cut not
-acknowledged within ``ack_timeout_s`` after its last chunk left is cut again from the
-acknowledged version, so a peer that was out of range catches up on everything it
-missed. Peers not heard for ``lost_after_s`` get no deltas until they are heard again.
+acknowledged within ``ack_timeout_s`` after its last chunk left is repaired or replaced:
+if the peer's status lists the parts of that cut it received (``partial``), only the
+missing parts are sent again (selective repeat, up to ``max_resends`` times); otherwise
+the delta is cut again from the acknowledged version, so a peer that was out of range
+catches up on everything it missed. Peers not heard for ``lost_after_s`` get no deltas
+until they are heard again.
 
 Budget: every byte sent (header, payload and tag; not UDP/IP headers) is taken from a
 token bucket of ``budget_bytes_per_s`` with a depth of ``burst_s`` seconds. Status and
@@ -87,11 +90,13 @@ class CommsConfig:
     """Tuning of :class:`TeamComms` (seconds, bytes)."""
 
     status_period_s: float = 0.2
-    delta_period_s: float = 0.5
+    delta_period_s: float = 1.0
     ack_timeout_s: float = 1.0
     lost_after_s: float = 3.0
     max_age_s: float | None = 2.0
     reassembly_timeout_s: float = 3.0
+    cut_keep_s: float = 10.0
+    max_resends: int = 3
     max_datagram: int = 1400
     blocks_per_part: int = 64
     max_viewpoints: int = 300
@@ -177,6 +182,9 @@ class PeerState:
     acked: int = 0
     have: int = 0
     cut_version: int = 0
+    cut_blob: int = 0
+    cut_parts: list[list[bytes]] = field(default_factory=list)
+    resends: int = 0
     cut_drained_ns: int | None = None
     next_cut_ns: int = 0
     queue: deque[bytes] = field(default_factory=deque)
@@ -246,6 +254,8 @@ class TeamComms:
         self._vp_queue: deque[bytes] = deque()
         self._rr = 0
         self._chunk_data = cfg.max_datagram - OVERHEAD - CHUNK_HEAD.size
+        self.repaired_parts = 0
+        """Map-delta parts sent again because a peer reported them missing."""
 
     # ------------------------------------------------------------------ public API
     @property
@@ -288,8 +298,16 @@ class TeamComms:
         if self._status is None:
             return
         now = self.clock.now_ns()
+        partial = {}
+        for (sender, blob), cut in self._cuts.items():
+            peer = self.peers.get(sender)
+            if peer is not None and cut.base <= peer.have < cut.cut:
+                old = partial.get(sender)
+                if old is None or blob > old[0]:
+                    partial[sender] = (blob, cut.n_parts, frozenset(cut.done))
         s = replace(self._status, map_version=self.map.version if self.map is not None else 0,
-                    acks={p.id: p.have for p in self.peers.values() if p.have > 0})
+                    acks={p.id: p.have for p in self.peers.values() if p.have > 0},
+                    partial=partial)
         self._broadcast(MsgType.STATUS, encode_status(s), now)
         self._next_status_ns = now + int(self.config.status_period_s * NS_PER_S)
 
@@ -309,7 +327,8 @@ class TeamComms:
                            [: self.config.max_viewpoints])
             v = ViewpointSet(np.asarray(v.positions)[keep], np.asarray(v.yaws)[keep],
                              np.asarray(v.gains)[keep], np.asarray(v.source)[keep])
-        self._vp_queue = deque(self._chunks(BlobKind.VIEWPOINTS, [encode_viewpoints(v)], 0, 0))
+        _, parts = self._chunks(BlobKind.VIEWPOINTS, [encode_viewpoints(v)], 0, 0)
+        self._vp_queue = deque(parts[0])
 
     def poll(self) -> list[PeerMessage]:
         """Receive, merge, send what is due; returns what arrived. Never blocks."""
@@ -420,6 +439,8 @@ class TeamComms:
             s = decode_status(d.payload)
             peer.status = s
             peer.acked = max(peer.acked, s.acks.get(self.id, 0))
+            if peer.acked >= peer.cut_version:
+                peer.cut_parts = []
             out.append(PeerMessage(peer.id, PeerKind.STATUS, d.stamp_ns, now, s))
         elif d.type is MsgType.TARGET:
             peer.target = decode_target(d.payload)
@@ -464,7 +485,7 @@ class TeamComms:
     def _expire(self, now: int) -> None:
         for sender in self._reasm.expire(now):
             self._drop(f"uav{sender}", DropReason.INCOMPLETE)
-        limit = int(self.config.reassembly_timeout_s * NS_PER_S)
+        limit = int(self.config.cut_keep_s * NS_PER_S)
         for key in [k for k, c in self._cuts.items() if now - c.first_ns > limit]:
             del self._cuts[key]
 
@@ -474,6 +495,7 @@ class TeamComms:
             if p.alive and p.last_heard_ns is not None and now - p.last_heard_ns > limit:
                 p.alive = False
                 p.queue.clear()
+                p.cut_parts = []
                 p.cut_drained_ns = None
                 out.append(PeerMessage(p.id, PeerKind.LOST, now, now))
 
@@ -517,16 +539,18 @@ class TeamComms:
             link.packets_tx += 1
             link.bytes_tx += len(data)
 
-    def _chunks(self, kind: BlobKind, parts: list[bytes], base: int, cut: int) -> list[bytes]:
+    def _chunks(self, kind: BlobKind, parts: list[bytes], base: int, cut: int
+                ) -> tuple[int, list[list[bytes]]]:
+        """A new blob id and the chunk payloads of each part."""
         self._blob_id = (self._blob_id + 1) & 0xFFFFFFFF
         out = []
         size = self._chunk_data
         for i, blob in enumerate(parts):
             count = max(1, -(-len(blob) // size))
-            for j in range(count):
-                head = ChunkHead(kind, self._blob_id, i, len(parts), j, count, base, cut)
-                out.append(encode_chunk(head, blob[j * size:(j + 1) * size]))
-        return out
+            out.append([encode_chunk(ChunkHead(kind, self._blob_id, i, len(parts), j, count,
+                                               base, cut), blob[j * size:(j + 1) * size])
+                        for j in range(count)])
+        return self._blob_id, out
 
     def _cut(self, peer: PeerState, now: int) -> None:
         """Queue ``map.delta_since(peer.acked)`` for ``peer`` (see the module docstring)."""
@@ -548,10 +572,31 @@ class TeamComms:
             n += k
         parts = [MapDelta(delta.voxel, self.id, delta.sender_version, g)
                  .to_bytes(self.config.zstd_level) for g in groups]
-        peer.queue.extend(self._chunks(BlobKind.DELTA, parts, peer.acked, delta.sender_version))
+        peer.cut_blob, peer.cut_parts = self._chunks(BlobKind.DELTA, parts, peer.acked,
+                                                     delta.sender_version)
+        for chunks in peer.cut_parts:
+            peer.queue.extend(chunks)
+        peer.resends = 0
         peer.cut_version = delta.sender_version
         peer.cut_drained_ns = None
         peer.next_cut_ns = now + int(self.config.delta_period_s * NS_PER_S)
+
+    def _repair(self, peer: PeerState) -> bool:
+        """Queue again the parts of the unacknowledged cut that the peer reports missing;
+        False if it reports nothing of that cut or the resends are used up."""
+        partial = None if peer.status is None else peer.status.partial.get(self.id)
+        if (partial is None or partial[0] != peer.cut_blob or partial[1] != len(peer.cut_parts)
+                or peer.resends >= self.config.max_resends):
+            return False
+        missing = [i for i in range(len(peer.cut_parts)) if i not in partial[2]]
+        if not missing:
+            return False
+        for i in missing:
+            peer.queue.extend(peer.cut_parts[i])
+        peer.resends += 1
+        self.repaired_parts += len(missing)
+        peer.cut_drained_ns = None
+        return True
 
     def _pump(self, now: int) -> None:
         while self._vp_queue:
@@ -566,10 +611,14 @@ class TeamComms:
         timeout = int(self.config.ack_timeout_s * NS_PER_S)
         active = [p for p in self.peers.values() if p.alive and p.address is not None]
         for p in active:
-            waiting = (p.cut_version > p.acked and p.cut_drained_ns is not None
-                       and now - p.cut_drained_ns < timeout)
-            if (not p.queue and not waiting and now >= p.next_cut_ns
-                    and self.map.version > p.acked):
+            if p.queue:
+                continue
+            unacked = p.cut_version > p.acked and p.cut_drained_ns is not None
+            if unacked and now - p.cut_drained_ns < timeout:
+                continue
+            if unacked and self._repair(p):
+                continue
+            if now >= p.next_cut_ns and self.map.version > p.acked:
                 self._cut(p, now)
         busy = [p for p in active if p.queue]
         while busy:

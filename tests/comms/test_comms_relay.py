@@ -60,6 +60,7 @@ def _run(loss: float, seed: int) -> dict:
         trace["dropped"] = relay.dropped()
         trace["bytes"] = [[(s.peer, s.bytes_tx, s.bytes_rx) for s in c.stats()] for c in team]
         trace["comms_dropped"] = [c.dropped() for c in team]
+        trace["repaired"] = sum(c.repaired_parts for c in team)
     finally:
         for c in team:
             c.close()
@@ -94,6 +95,7 @@ def test_lossy_lockstep_run_converges_and_repeats_for_a_seed():
     one = _run(loss=0.15, seed=3)
     two = _run(loss=0.15, seed=3)
     assert one["dropped"]["lost"] > 50
+    assert one["repaired"] > 0  # lost parts were sent again, not whole deltas
     b0, b1, b2 = one["back"]
     np.testing.assert_array_equal(b0, b1)
     np.testing.assert_array_equal(b0, b2)

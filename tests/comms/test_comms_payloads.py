@@ -1,0 +1,82 @@
+"""Payload codecs: round trips, and malformed bytes raise ValueError only."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from fp_flight.comms.payloads import (
+    BlobKind,
+    ChunkHead,
+    PeerStatus,
+    PeerTarget,
+    decode_chunk,
+    decode_status,
+    decode_target,
+    decode_viewpoints,
+    encode_chunk,
+    encode_status,
+    encode_target,
+    encode_viewpoints,
+)
+from fp_flight.fp.merge import ViewpointSet
+
+STATUS = PeerStatus(np.array([1.0, -2.0, 1.5]), np.array([0.1, 0.2, -0.3]), -45.0, "ready",
+                    np.array([3.0, 4.0, 1.5]), 77, True, {2: 10, 5: 99},
+                    {2: (12, 19, frozenset({0, 3, 18}))})
+
+
+def test_status_round_trip():
+    s = decode_status(encode_status(STATUS))
+    np.testing.assert_allclose(s.position, STATUS.position)
+    np.testing.assert_allclose(s.velocity, STATUS.velocity, atol=1e-6)
+    np.testing.assert_allclose(s.target, STATUS.target)
+    assert (s.yaw_deg, s.phase, s.map_version, s.exploring_done) == (-45.0, "ready", 77, True)
+    assert s.acks == {2: 10, 5: 99} and s.partial == STATUS.partial
+    bare = decode_status(encode_status(PeerStatus(np.zeros(3))))
+    assert bare.target is None and bare.acks == {} and bare.partial == {}
+
+
+def test_target_and_chunk_round_trip():
+    t = decode_target(encode_target(PeerTarget(np.array([1.0, 2.0, 3.0]), 90.0)))
+    assert t.position.tolist() == [1.0, 2.0, 3.0] and t.yaw_deg == 90.0
+    assert decode_target(encode_target(PeerTarget(None))).position is None
+    h = ChunkHead(BlobKind.DELTA, 7, 1, 3, 2, 4, 10, 20)
+    assert decode_chunk(encode_chunk(h, b"abc")) == (h, b"abc")
+    with pytest.raises(ValueError):
+        decode_chunk(encode_chunk(ChunkHead(BlobKind.DELTA, 7, 3, 3, 0, 1, 0, 0), b""))
+    with pytest.raises(ValueError):
+        decode_chunk(encode_chunk(ChunkHead(BlobKind.DELTA, 7, 0, 1, 0, 1, 9, 2), b""))
+
+
+def test_viewpoints_round_trip_drop_non_finite_rows():
+    v = ViewpointSet(np.array([[1.0, 2, 3], [np.nan, 0, 0], [4, 5, 6]]),
+                     np.array([0.5, 0.0, -1.0]), np.array([10.0, 5.0, np.inf]),
+                     np.array([1, 1, 2]))
+    out = decode_viewpoints(encode_viewpoints(v))
+    assert len(out) == 1 and out.source.tolist() == [1]
+    np.testing.assert_allclose(out.positions, [[1, 2, 3]])
+    np.testing.assert_allclose(out.gains, [10.0])
+
+
+def test_non_finite_status_or_target_is_refused():
+    with pytest.raises(ValueError):
+        decode_status(encode_status(PeerStatus(np.array([np.nan, 0, 0]))))
+    with pytest.raises(ValueError):
+        decode_target(encode_target(PeerTarget(np.array([0, np.inf, 0]))))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=300), st.integers(0, 3))
+def test_garbage_raises_value_error_only(data, which):
+    good = [encode_status(STATUS), encode_target(PeerTarget(np.zeros(3))),
+            encode_viewpoints(ViewpointSet.empty()),
+            encode_chunk(ChunkHead(BlobKind.VIEWPOINTS, 1, 0, 1, 0, 1, 0, 0), b"x")][which]
+    decoders = [decode_status, decode_target, decode_viewpoints, decode_chunk]
+    for blob in (data, good[: len(data) % (len(good) + 1)], good + data[:3]):
+        try:
+            decoders[which](blob)
+        except ValueError:
+            pass
