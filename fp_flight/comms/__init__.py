@@ -3,6 +3,7 @@ viewpoints with gains and map deltas; HMAC-authenticated, replay-protected, held
 bandwidth budget (see :mod:`fp_flight.comms.team` and :mod:`fp_flight.comms.wire`)."""
 
 from fp_flight.comms.payloads import PeerStatus, PeerTarget
+from fp_flight.comms.setup import agent_status, comms_for_mission
 from fp_flight.comms.team import (
     CommsConfig,
     DeltaMerged,
@@ -17,5 +18,5 @@ from fp_flight.comms.wire import DropReason, MsgType, ReplayWindow, open_datagra
 __all__ = [
     "CommsConfig", "DeltaMerged", "DropReason", "LinkStats", "MsgType", "PeerKind",
     "PeerMessage", "PeerState", "PeerStatus", "PeerTarget", "ReplayWindow", "TeamComms",
-    "open_datagram", "seal",
+    "agent_status", "comms_for_mission", "open_datagram", "seal",
 ]

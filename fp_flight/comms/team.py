@@ -27,16 +27,17 @@ token bucket of ``budget_bytes_per_s`` with a depth of ``burst_s`` seconds. Stat
 target messages are always sent and charged (the level may go negative); viewpoints and
 map-delta chunks wait for tokens (viewpoints first, peers served round-robin).
 
-Time: ``clock.now_ns()`` (ns since mission start) stamps every datagram; datagrams whose
-stamp differs from the receiver's clock by more than ``max_age_s`` are dropped as
-``too_old``, which assumes the team's clocks agree to well within that (None disables).
+Time: ``clock.now_ns()`` (ns since mission start) stamps every datagram. The team's
+clocks need not agree (each ``fp-flight fly`` process starts its own): per sender the
+link keeps the smallest ``receive time - stamp`` seen (clock offset plus the fastest
+delivery) and drops as ``too_old`` a datagram that arrives more than ``max_age_s`` later
+than that (a delayed or held-back replay; None disables).
 Frames: world ENU metres; yaw in degrees from +x, counter-clockwise.
 """
 
 from __future__ import annotations
 
 import enum
-import errno
 import socket
 from collections import Counter, deque
 from collections.abc import Mapping, Sequence
@@ -246,6 +247,7 @@ class TeamComms:
         self._seq = 0
         self._blob_id = 0
         self._windows: dict[int, ReplayWindow] = {}
+        self._fastest: dict[int, int] = {}  # per sender, min(receive time - stamp), ns
         self._reasm = Reassembler(int(cfg.reassembly_timeout_s * NS_PER_S))
         self._cuts: dict[tuple[int, int], _CutIn] = {}
         self._stats: dict[str, LinkStats] = {}
@@ -390,7 +392,11 @@ class TeamComms:
             self._drop(label, DropReason.SELF)
             return
         age = self.config.max_age_s
-        if age is not None and abs(now - d.stamp_ns) > age * NS_PER_S:
+        lag = now - d.stamp_ns
+        fastest = self._fastest.get(d.sender)
+        if fastest is None or lag < fastest:
+            fastest = self._fastest[d.sender] = lag
+        if age is not None and lag - fastest > age * NS_PER_S:
             self._drop(label, DropReason.TOO_OLD)
             return
         window = self._windows.get(d.sender)
@@ -530,10 +536,7 @@ class TeamComms:
             link = self._link(self._label_of(addr))
             try:
                 self._sock.sendto(data, addr)
-            except OSError as exc:
-                if exc.errno not in (errno.EAGAIN, errno.ECONNREFUSED, errno.ENOBUFS,
-                                     errno.EHOSTUNREACH, errno.ENETUNREACH, errno.EPERM):
-                    raise
+            except OSError:  # buffer full, unreachable, bad address: counted, never raised
                 link.dropped[TX_ERROR] += 1
                 continue
             link.packets_tx += 1

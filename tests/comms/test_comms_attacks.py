@@ -43,7 +43,7 @@ def test_forged_corrupt_truncated_replayed_old_are_dropped_by_reason(make_team, 
     b.set_status(PeerStatus(position=np.ones(3)))
     step(clock, [a, b], 2)
     captured, _ = raw.recvfrom(65536)
-    assert isinstance(open_datagram(KEY, captured), object)
+    assert open_datagram(KEY, captured).sender == 0
     now = clock.now_ns()
     bad = {
         "bad_hmac": [seal(b"other-team", MsgType.STATUS, 0, 10_000, now, _status_payload()),
@@ -60,7 +60,6 @@ def test_forged_corrupt_truncated_replayed_old_are_dropped_by_reason(make_team, 
         "bad_type": [seal(KEY, 77, 0, 10_003, now, b"")],
         "self": [seal(KEY, MsgType.STATUS, 1, 10_004, now, _status_payload())],
     }
-    before = b.peers[0].status
     for datagrams in bad.values():
         for d in datagrams:
             raw.sendto(d, b.address)
@@ -68,11 +67,21 @@ def test_forged_corrupt_truncated_replayed_old_are_dropped_by_reason(make_team, 
     dropped = b.dropped()
     for reason, datagrams in bad.items():
         assert dropped[reason] == len(datagrams), (reason, dropped)
-    assert before is not None
     assert all(m.kind is PeerKind.STATUS for m in got if m.sender == 0)
     # still working: a's fresh status arrives and is used
     assert b.peers[0].status.position.tolist() == [0.0, 0.0, 0.0]
     assert b.stats()[-1].peer == "unauthenticated"
+
+
+def test_unsynchronised_clocks_are_fine_but_held_back_datagrams_are_too_old(make_team, raw):
+    clock, (a, b) = make_team(2)
+    now = clock.now_ns()
+    skew = 3_600_000_000_000  # the sender's clock runs an hour ahead
+    for seq, stamp in ((1, now + skew), (2, now + skew), (3, now + skew - 3_000_000_000)):
+        raw.sendto(seal(KEY, MsgType.STATUS, 0, seq, stamp, _status_payload()), b.address)
+    got = step(clock, [b], 1)[0]
+    assert sum(m.kind is PeerKind.STATUS for m in got) == 2
+    assert b.dropped() == {"too_old": 1}
 
 
 def test_bad_delta_and_incomplete_chunks_are_counted(make_team, raw):

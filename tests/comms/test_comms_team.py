@@ -78,7 +78,6 @@ def test_budget_is_honoured_when_a_big_map_waits(make_team):
     # over any 1 s window, at most the budget plus one bucket depth
     for (t0, b0), (t1, b1) in zip(samples, samples[20:], strict=False):
         assert b1 - b0 <= budget * (t1 - t0) / 1e9 + a.bucket.depth + 1500
-    assert b.peers[0].have > 0 or any(True for _ in b.map.sources)
     assert 0 in b.map.sources  # parts merge as they arrive
 
 

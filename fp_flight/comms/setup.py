@@ -1,0 +1,37 @@
+"""Building a drone's team link from the mission and filling its status from the agent."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from fp_flight.clock import Clock
+from fp_flight.comms.payloads import PeerStatus
+from fp_flight.comms.team import Address, CommsConfig, TeamComms
+from fp_flight.mission import Mission
+from fp_flight.perception.voxel_map import VoxelMap
+
+
+def comms_for_mission(
+    mission: Mission,
+    drone_id: int,
+    listen: Address,
+    peers: Sequence[Address] | Mapping[int, Address],
+    clock: Clock,
+    map: VoxelMap | None,
+    config: CommsConfig | None = None,
+) -> TeamComms:
+    """A :class:`TeamComms` with the mission's team key and per-drone budget
+    (``radio.team_key``, ``radio.bandwidth`` bytes/s)."""
+    r = mission.radio
+    return TeamComms(drone_id, r.team_key, listen, peers, clock, r.bandwidth, map, config)
+
+
+def agent_status(position: np.ndarray, velocity: np.ndarray, yaw_deg: float, phase: str,
+                 target: np.ndarray | None, exploring_done: bool) -> PeerStatus:
+    """The status a drone tells its peers (world ENU m, m/s, degrees)."""
+    return PeerStatus(np.asarray(position, float), np.asarray(velocity, float),
+                      float(yaw_deg), str(phase),
+                      None if target is None else np.asarray(target, float),
+                      exploring_done=bool(exploring_done))
