@@ -57,6 +57,9 @@ AGENT_START_TIMEOUT_S = 90.0
 LAND_TIMEOUT_S = 40.0
 """Wall seconds an agent gets after SIGTERM to land, disarm and exit before SIGKILL."""
 TRUTH_PERIOD_NS = NS
+LANDED_GRACE_S = 5
+"""Seconds every vehicle may stand landed and disarmed, after flying, with its agent still
+running (an autopilot failsafe or a pilot ended the flight) before the run ends."""
 PORT_RANGE = (20_000, 60_000)
 
 
@@ -264,6 +267,7 @@ def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> Miss
         bar, wall0 = _Progress(mission, progress), time.perf_counter()
         limit_ns = int(mission.success.time_limit * NS)
         next_ns = TRUTH_PERIOD_NS
+        flown, landed_s = False, 0
         while True:
             while (now := server.clock.now_ns()) < next_ns:
                 time.sleep(min(0.05, (next_ns - now) / NS))
@@ -278,6 +282,13 @@ def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> Miss
                 break
             if any(v.truth.crashed for v in server.fleet.vehicles):
                 reason = "collision"
+                break
+            flown = flown or any(not v.truth.landed for v in server.fleet.vehicles)
+            down = flown and all(v.truth.landed and not v.truth.armed
+                                 for v in server.fleet.vehicles)
+            landed_s = landed_s + 1 if down else 0
+            if landed_s > LANDED_GRACE_S:
+                reason = "every vehicle landed (autopilot failsafe or pilot)"
                 break
             if all(a.exited for a in agents):
                 reason = ("nothing reachable left to explore"
