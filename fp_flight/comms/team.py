@@ -10,7 +10,10 @@ cuts and sends map deltas within the budget, and returns what arrived as
 
 Map deltas (per peer, stop-and-wait with catch-up): the status a peer sends carries
 ``acks[i]``, the version of drone i's map up to which the peer merged everything. Drone i
-sends that peer ``map.delta_since(acks[i])`` (without the peer's own layer), split into
+sends that peer ``map.delta_since(acks[i])`` without the peer's own layer and without
+the blocks of relayed layers the peer already has (a block of drone k's layer whose
+version is at most the peer's ``acks[k]``: it has merged everything k had up to then), so
+layers are relayed to peers out of k's range but not duplicated for peers in it; split into
 parts of at most ``blocks_per_part`` blocks (each a complete zstd-compressed
 :class:`~fp_flight.perception.map_delta.MapDelta`, merged on arrival) and parts into
 datagram-sized chunks. When all parts of a cut ``(base, cut]`` arrived and the receiver
@@ -560,10 +563,17 @@ class TeamComms:
         assert self.map is not None
         delta = self.map.delta_since(peer.acked)
         b = self.config.blocks_per_part
-        pieces = [DeltaLayer(la.source, la.coords[s:s + b], la.versions[s:s + b],
-                             la.values[s:s + b])
-                  for la in delta.layers if la.source != peer.id
-                  for s in range(0, la.coords.shape[0], b)]
+        theirs = {} if peer.status is None else peer.status.acks
+        pieces = []
+        for la in delta.layers:
+            if la.source == peer.id:
+                continue
+            coords, versions, values = la.coords, la.versions, la.values
+            if la.source != self.id and theirs.get(la.source, 0) > 0:
+                new = versions > theirs[la.source]
+                coords, versions, values = coords[new], versions[new], values[new]
+            pieces += [DeltaLayer(la.source, coords[s:s + b], versions[s:s + b],
+                                  values[s:s + b]) for s in range(0, coords.shape[0], b)]
         groups: list[list[DeltaLayer]] = [[]]
         n = 0
         for piece in pieces:

@@ -104,3 +104,34 @@ def test_lossy_lockstep_run_converges_and_repeats_for_a_seed():
     for k in ("apart", "together", "left", "back"):
         for x, y in zip(one[k], two[k], strict=True):
             np.testing.assert_array_equal(x, y)
+
+
+def test_layers_are_relayed_along_a_chain_out_of_direct_range():
+    clock = ManualClock()
+    relay = RadioRelay(range(3), RadioModel(range_m=10.0, latency_s=0.005, seed=0))
+    team = [TeamComms(i, KEY, ("127.0.0.1", 0), relay.peers_of(i), clock, 300_000.0,
+                      VoxelMap(0.2, BOUNDS, source_id=i)) for i in range(3)]
+    try:
+        for i, c in enumerate(team):
+            relay.set_endpoint(i, c.address)
+        pos = {0: np.array([0.0, 0, 1.5]), 1: np.array([8.0, 0, 1.5]),
+               2: np.array([16.0, 0, 1.5])}
+        rng = np.random.default_rng(5)
+        fly(team[0].map, rng, pos[0])
+        fly(team[2].map, rng, pos[2])
+        heard = [set() for _ in team]
+        for _ in range(80):
+            clock.advance(TICK_NS)
+            for i, c in enumerate(team):
+                c.set_status(PeerStatus(position=pos[i]))
+                heard[i] |= {m.sender for m in c.poll()}
+            relay.step(clock.now_ns(), pos)
+        assert heard == [{1}, {0, 2}, {1}]  # 0 and 2 never hear each other
+        assert 2 in team[0].map.sources and 0 in team[2].map.sources  # relayed by 1
+        ref = states(team[0].map)
+        for c in team[1:]:
+            np.testing.assert_array_equal(states(c.map), ref)
+    finally:
+        for c in team:
+            c.close()
+        relay.close()
