@@ -95,7 +95,8 @@ def body_pose(vehicle: Vehicle) -> np.ndarray:
 
 
 class LidarService:
-    """Fleet step callback: one sweep per vehicle every sensor period, sent over UDP.
+    """Fleet step callback: one sweep per vehicle every sensor period (vehicles staggered
+    across the period), sent over UDP; ``sweeps`` counts them.
 
     ``observers`` receive every sweep in the world frame (e.g. ground-truth coverage).
     Errors in a sweep are counted in ``errors`` (the serve loop never raises).
@@ -114,8 +115,11 @@ class LidarService:
                         for i in range(len(vehicles))]
         self.period_ns = int(NS / setup.lidar.rate)
         now = clock.now_ns()
-        self._next_ns = now + self.period_ns
-        self._start_ns = now
+        n = len(vehicles)
+        # vehicle i sweeps i/n of a period after vehicle 0, so the casts of a fleet spread
+        # over the serve loop's ticks instead of all landing in one
+        self._next_ns = [now + self.period_ns + i * self.period_ns // n for i in range(n)]
+        self._start_ns = [now] * n
         self._start_pose = [lidar.sensor_pose(body_pose(v))
                             for lidar, v in zip(self.lidars, vehicles, strict=True)]
         self.sweeps = 0
@@ -130,19 +134,18 @@ class LidarService:
         fleet.callbacks.append(self)
 
     def __call__(self, vehicles: list[Vehicle], t_ns: int) -> None:
-        if t_ns < self._next_ns:
-            return
-        # catch up without a burst when the loop stalled: one sweep per vehicle per call
-        self._next_ns = max(self._next_ns + self.period_ns, t_ns)
-        stamp = self._start_ns
-        self._start_ns = t_ns
         for i, v in enumerate(self.vehicles):
+            if t_ns < self._next_ns[i]:
+                continue
+            # after a stalled loop: one sweep now (spanning the gap), no burst
+            self._next_ns[i] = max(self._next_ns[i] + self.period_ns, t_ns)
+            stamp, self._start_ns[i] = self._start_ns[i], t_ns
             try:
                 self._sweep(i, v, stamp)
             except Exception as err:  # noqa: BLE001 - a bad sweep must not stop the server
                 self.errors += 1
                 self.last_error = f"uav{i}: {err!r}"
-        self.sweeps += 1
+            self.sweeps += 1
 
     def _sweep(self, i: int, v: Vehicle, stamp_ns: int) -> None:
         lidar = self.lidars[i]
