@@ -7,7 +7,7 @@ import socket
 
 import numpy as np
 import pytest
-from conftest import KEY, fly, states, step
+from comms_helpers import KEY, fly, states, step
 from hypothesis import given, settings
 from hypothesis import strategies as st
 

@@ -5,7 +5,7 @@ lockstep run is repeatable for a seed."""
 from __future__ import annotations
 
 import numpy as np
-from conftest import BOUNDS, KEY, TICK_NS, fly, states
+from comms_helpers import BOUNDS, KEY, TICK_NS, fly, states
 
 from emulator.radio import RadioModel, RadioRelay
 from fp_flight.clock import ManualClock

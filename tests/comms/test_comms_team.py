@@ -4,7 +4,7 @@ liveness, incomplete blobs."""
 from __future__ import annotations
 
 import numpy as np
-from conftest import TICK_NS, fly, states, step
+from comms_helpers import TICK_NS, fly, states, step
 
 from fp_flight.comms import CommsConfig, PeerKind, PeerStatus
 from fp_flight.fp.merge import ViewpointSet
