@@ -135,3 +135,35 @@ def test_layers_are_relayed_along_a_chain_out_of_direct_range():
         for c in team:
             c.close()
         relay.close()
+
+
+def test_real_time_through_a_relay_thread():
+    import time
+
+    from emulator.clock import ScaledWallClock
+    from emulator.radio import RelayThread
+    from fp_flight.clock import MonotonicClock
+
+    clock = MonotonicClock()
+    relay = RadioRelay(range(2), RadioModel(range_m=20.0, latency_s=0.01))
+    team = [TeamComms(i, KEY, ("127.0.0.1", 0), relay.peers_of(i), clock, 500_000.0,
+                      VoxelMap(0.2, BOUNDS, source_id=i)) for i in range(2)]
+    try:
+        for i, c in enumerate(team):
+            relay.set_endpoint(i, c.address)
+            c.set_status(PeerStatus(position=np.zeros(3)))
+        fly(team[0].map, np.random.default_rng(0), np.zeros(3))
+        pos = {0: np.zeros(3), 1: np.array([5.0, 0, 0])}
+        with RelayThread(relay, ScaledWallClock(), lambda: pos) as th:
+            deadline = time.monotonic() + 10.0
+            while team[1].peers.get(0) is None or team[1].peers[0].have < team[0].map.version:
+                assert time.monotonic() < deadline
+                for c in team:
+                    c.poll()
+                time.sleep(0.01)
+        assert th.error is None
+        np.testing.assert_array_equal(states(team[0].map), states(team[1].map))
+    finally:
+        for c in team:
+            c.close()
+        relay.close()
