@@ -86,11 +86,10 @@ def mission_world_setup(path: str, args: argparse.Namespace) -> WorldSetup:
         overrides += ["world.kind=forest", f"world.density={args.forest}"]
     if args.world:
         overrides += ["world.kind=mesh", f"world.mesh={json.dumps(str(args.world))}"]
+        if load_mission(path).world.bounds_min is None:  # explore the mesh's bounding box
+            lo, hi = mesh_bounds(args.world)
+            overrides += [f"world.bounds_min={list(lo)}", f"world.bounds_max={list(hi)}"]
     mission = load_mission(path, overrides)
-    if mission.world.kind == "mesh" and args.world and mission.world.bounds_min is None:
-        lo, hi = mesh_bounds(args.world)
-        mission = load_mission(path, overrides + [f"world.bounds_min={list(lo)}",
-                                                  f"world.bounds_max={list(hi)}"])
     if args.vehicles is not None and args.vehicles != mission.team.count:
         raise MissionError(f"--vehicles {args.vehicles}: {path} has team.count = "
                            f"{mission.team.count}")

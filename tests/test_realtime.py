@@ -191,3 +191,25 @@ def test_serve_bad_world_or_mission_exits_2_with_one_line(tmp_path: Path) -> Non
         lines = res.stderr.strip().splitlines()
         assert res.returncode == 2, (args, res.stderr)
         assert len(lines) == 1 and names in lines[0], (args, res.stderr)
+
+
+def test_serve_mission_with_mesh_world_takes_the_mesh_bounds(tmp_path: Path) -> None:
+    import argparse
+
+    import open3d as o3d
+
+    from emulator.realtime import mission_world_setup
+
+    mesh = o3d.geometry.TriangleMesh.create_box(8.0, 6.0, 0.1).translate((0.0, 0.0, -0.1))
+    path = tmp_path / "floor.ply"
+    o3d.io.write_triangle_mesh(str(path), mesh)
+    mission = tmp_path / "m.toml"
+    mission.write_text("[team]\ncount = 2\nflavor = 'ardupilot'\n[sensor]\npoints = 500\n")
+    args = argparse.Namespace(forest=None, world=str(path), vehicles=None, flavor=None,
+                              scan_base_port=7600)
+    setup = mission_world_setup(str(mission), args)
+    assert (args.vehicles, args.flavor) == (2, "ardupilot")
+    assert np.allclose(setup.world.lo, [0.0, 0.0, -0.1])
+    assert np.allclose(setup.world.hi, [8.0, 6.0, 0.0])
+    assert setup.lidar.points == 500 and len(setup.starts) == 2
+    assert [(s.x, s.y) for s in setup.starts] == [(1.0, 1.0), (1.0, 3.0)]
