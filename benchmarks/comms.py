@@ -16,7 +16,8 @@ Sections (medians; the machine is shared):
 - ``relay``: datagrams per second through ``RadioRelay.step`` (3 drones, 1400-byte
   datagrams, all in range).
 - ``link``: two TeamComms on 127.0.0.1 with an unlimited budget: time to send, receive,
-  verify and merge the flight's whole map (MB/s of compressed delta, blocks/s merged).
+  verify and merge the flight's whole map (MB/s of compressed delta, blocks/s merged),
+  and the cost of an idle ``poll`` (the per-tick overhead when nothing is due).
 """
 
 from __future__ import annotations
@@ -215,6 +216,8 @@ def bench_link(m: VoxelMap) -> None:
     dt = time.perf_counter() - t
     rx = sum(s.bytes_rx for s in b.stats())
     done = b.peers[0].have >= m.version
+    idle = _us(lambda: a.poll(), 1000)
+    print(f"link: idle poll (nothing to receive or send) {idle:.1f} us")
     print(f"link: whole map {m.n_blocks} blocks, {rx / 1e6:.2f} MB on the wire, "
           f"{'merged' if done else 'NOT complete'} in {dt * 1e3:.0f} ms from the first "
           f"status: {rx / dt / 1e6:.1f} MB/s, {m.n_blocks / dt:,.0f} blocks/s (cut, "

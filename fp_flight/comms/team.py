@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import enum
 import socket
+import struct
 from collections import Counter, deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -414,7 +415,7 @@ class TeamComms:
         peer = self._heard(d.sender, addr, now, out)
         try:
             self._dispatch(peer, d, now, out)
-        except ValueError:
+        except (ValueError, struct.error):
             self._drop(label, DropReason.BAD_PAYLOAD)
 
     def _heard(self, sender: int, addr: Address, now: int, out: list[PeerMessage]) -> PeerState:
