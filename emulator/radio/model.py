@@ -44,6 +44,19 @@ class RadioModel:
         if not self.max_queue_s >= 0:
             raise ValueError(f"max_queue_s must be >= 0, got {self.max_queue_s}")
 
+    @classmethod
+    def of(cls, range: float | str, loss: float = 0.0, latency: float = 0.005,
+           bandwidth: float | None = 1_000_000.0, seed: int = 0) -> RadioModel:
+        """From a mission's radio section (``range`` in metres or ``"unlimited"``,
+        ``latency`` in s, ``bandwidth`` in bytes/s per link)."""
+        if isinstance(range, str):
+            if range != "unlimited":
+                raise ValueError(f"range must be metres or 'unlimited', got {range!r}")
+            range_m = None
+        else:
+            range_m = float(range)
+        return cls(range_m, float(loss), float(latency), bandwidth, seed=int(seed))
+
     def in_range(self, a: np.ndarray | None, b: np.ndarray | None) -> bool:
         """Whether positions ``a`` and ``b`` (m) are within range (unknown: only if the
         range is unlimited)."""

@@ -138,4 +138,8 @@ def test_model_rejects_bad_parameters():
         with pytest.raises(ValueError):
             RadioModel(**kw)
     assert RadioModel(range_m=None).in_range(None, None)
+    assert RadioModel.of("unlimited").range_m is None
+    assert RadioModel.of(20, 0.1, 0.01, 5e5, 3) == RadioModel(20.0, 0.1, 0.01, 5e5, seed=3)
+    with pytest.raises(ValueError):
+        RadioModel.of("far")
     assert not RadioModel(range_m=5.0).in_range(np.zeros(3), np.array([np.nan, 0, 0]))
