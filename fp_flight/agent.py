@@ -27,7 +27,7 @@ from threadpoolctl import threadpool_limits
 from fp_flight.agent_log import AgentLog
 from fp_flight.clock import NS_PER_S, Clock
 from fp_flight.control.limiter import Geofence, SetpointLimiter
-from fp_flight.control.paths import DenseCrop, crop_of, plan_path
+from fp_flight.control.paths import DenseCrop, crop_of, path_on_field
 from fp_flight.control.setpoint import Setpoint
 from fp_flight.control.trajectory import Trajectory
 from fp_flight.fp import (
@@ -318,8 +318,8 @@ class Agent:
         if best is not None:
             target = vps.positions[best]
             yaw = math.degrees(float(vps.yaws[best]))
-            path = plan_path(snap.crop, snap.position, target, self.clearance,
-                             allow_unknown=lim.fly_unknown, coarsen=2)
+            path = path_on_field(g.field, snap.crop, snap.position, target, self.clearance,
+                                 allow_unknown=lim.fly_unknown)
         return Plan(snap.stamp_ns, snap.position, snap.frontiers, vps, g.gains, g.distances,
                     scores, priorities, best, target, yaw, path,
                     (time.perf_counter() - t0) * 1e3)

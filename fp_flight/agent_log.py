@@ -2,8 +2,9 @@
 
 Rates: state and setpoint every control tick; pose and ``/tf`` per scan; the scan itself
 every ``logging.scan_every``-th scan; map snapshot (``/uav{i}/map_grid``) and map stats
-every ``logging.map_period`` s; frontiers, viewpoints, target, path and FP internals per
-plan; a soft-clustering frame every 5th FP plan; MAVLink both ways when
+every ``logging.map_period`` s; target, path and FP internals per plan; frontiers and
+viewpoints (at most ~500 of each) every 2nd plan; a soft-clustering frame every 5th FP
+plan; MAVLink both ways when
 ``logging.mavlink``. All positions world ENU metres; yaw in the log is radians.
 """
 
@@ -29,7 +30,8 @@ if TYPE_CHECKING:
 
 NS = 1_000_000_000
 RESPONSIBILITY_EVERY = 5
-MAX_SCENE_POINTS = 3000
+MAX_SCENE_POINTS = 500
+SCENE_EVERY = 2
 
 
 class AgentLog:
@@ -48,6 +50,7 @@ class AgentLog:
         self._next_map_ns = 0
         self._scans = 0
         self._fp_plans = 0
+        self._plans = 0
         self._mount_sent = False
 
     def topic(self, leaf: str) -> str:
@@ -95,13 +98,19 @@ class AgentLog:
         origin, states = m.dense(self.lo, self.hi)
         # VoxelGrid cells: 0 unknown, 1 free, 2 occupied, indexed [z, y, x]
         grid = np.select([states == FREE, states == OCCUPIED], [1, 2], 0).astype(np.uint8)
-        corner = np.asarray(origin, float) - 0.5 * m.voxel  # dense() gives voxel 0's centre
         self.w.voxel_grid(self.topic("map_grid"), now,
-                          np.ascontiguousarray(grid.transpose(2, 1, 0)), corner, m.voxel)
+                          np.ascontiguousarray(grid.transpose(2, 1, 0)), origin, m.voxel)
 
     # ------------------------------------------------------------------ plans
     def plan(self, now: int, plan: Plan) -> None:
         t = now
+        self._plans += 1
+        if self._plans % SCENE_EVERY == 1:
+            self._frontier_scenes(t, plan)
+        self._plan_scenes(t, plan)
+
+    def _frontier_scenes(self, t: int, plan: Plan) -> None:
+        """Frontiers and viewpoints (the heavy scenes: every ``SCENE_EVERY``-th plan)."""
         if len(plan.frontiers):
             f = _thin(plan.frontiers)
             self.w.scene(self.topic("frontiers"), t,
@@ -110,12 +119,17 @@ class AgentLog:
         vps = plan.viewpoints
         if vps is not None and len(vps.positions):
             value = plan.priorities.joint if plan.priorities is not None else plan.gains
-            ents = [scene.spheres("priority", t, vps.positions, 0.25, scene.ramp(value))]
+            k = max(1, len(value) // MAX_SCENE_POINTS)
+            pos, colors = vps.positions[::k], scene.ramp(value)[::k]
+            ents = [scene.spheres("priority", t, pos, 0.25, colors)]
             if plan.priorities is not None and len(plan.priorities.weights):
-                labels = np.argmax(plan.priorities.responsibilities, axis=1)
-                ents.append(scene.spheres("cluster", t, vps.positions + [0, 0, 0.3], 0.2,
+                labels = np.argmax(plan.priorities.responsibilities, axis=1)[::k]
+                ents.append(scene.spheres("cluster", t, pos + [0, 0, 0.3], 0.2,
                                           scene.cluster_colors(labels)))
             self.w.scene(self.topic("viewpoints"), t, ents, delete_all=True)
+
+    def _plan_scenes(self, t: int, plan: Plan) -> None:
+        """Target, path and FP internals of every plan."""
         if plan.target is not None:
             q = yaw_quat(math.radians(plan.target_yaw_deg))
             self.w.scene(self.topic("target"), t, [
@@ -154,7 +168,7 @@ class AgentLog:
 
 
 def _thin(points: np.ndarray) -> np.ndarray:
-    """At most ``MAX_SCENE_POINTS`` rows (every k-th), to keep scene messages small."""
+    """About ``MAX_SCENE_POINTS`` rows (every k-th), to keep scene messages small."""
     k = max(1, len(points) // MAX_SCENE_POINTS)
     return points[::k]
 

@@ -45,8 +45,8 @@ def crop_of(source: DenseMap | DenseCrop, lo: np.ndarray, hi: np.ndarray) -> Den
     """A dense crop covering [lo, hi] (world m) of a map, or the crop itself."""
     if isinstance(source, DenseCrop):
         return source
-    centre0, states = source.dense(np.asarray(lo, float), np.asarray(hi, float))
-    return DenseCrop(np.asarray(centre0, float) - 0.5 * source.voxel, states, source.voxel)
+    corner, states = source.dense(np.asarray(lo, float), np.asarray(hi, float))
+    return DenseCrop(np.asarray(corner, float), states, source.voxel)
 
 
 def _samples(a: np.ndarray, b: np.ndarray, step: float) -> np.ndarray:
@@ -133,9 +133,14 @@ def path_on_field(field: CostField, crop: DenseCrop, start: np.ndarray, goal: np
     if np.isclose(field.voxel, crop.voxel):
         return shortcut(pts, field.traversable, field.origin, field.voxel)
     # shortcuts are checked at the map's own resolution (coarse cells are not conservative
-    # for clearance between cell centres)
-    fine = traversable_mask(crop.states, crop.voxel, clearance, allow_unknown)
-    return shortcut(pts, fine, crop.origin, crop.voxel)
+    # for clearance between cell centres), on the part of the crop around the path only
+    pad = int(np.ceil(clearance / crop.voxel)) + 2
+    lo = np.floor((pts.min(axis=0) - crop.origin) / crop.voxel).astype(int) - pad
+    hi = np.floor((pts.max(axis=0) - crop.origin) / crop.voxel).astype(int) + pad + 1
+    lo, hi = np.maximum(lo, 0), np.minimum(hi, crop.states.shape)
+    sub = crop.states[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
+    fine = traversable_mask(sub, crop.voxel, clearance, allow_unknown)
+    return shortcut(pts, fine, crop.origin + lo * crop.voxel, crop.voxel)
 
 
 def path_blocked(source: DenseMap | DenseCrop, path: np.ndarray, clearance: float,

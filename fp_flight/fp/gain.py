@@ -28,6 +28,7 @@ Approximations (to run in tens of ms for N = 500 on a 50 m forest):
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,11 +63,14 @@ class SensorModel:
 class GainResult:
     """``gains`` (N,) bits, ``distances`` (N,) routed path length m (inf unreachable),
     ``samples`` (N,) sensor positions used per viewpoint: the viewpoint and the path samples
-    (0 when unreachable)."""
+    (0 when unreachable). ``field`` is the search from the drone the paths were read from
+    (reuse it for the path to the chosen viewpoint, see
+    :func:`fp_flight.control.paths.path_on_field`)."""
 
     gains: np.ndarray
     distances: np.ndarray
     samples: np.ndarray
+    field: CostField | None = None
 
 
 def unknown_blocks(
@@ -150,8 +154,9 @@ def information_gain(
     # unknown outside the mission bounds is no gain
     counted = crop.states if inside is None or inside.all() else np.where(
         inside, crop.states, FREE)
-    return gain_in_crop(cf, crop.origin, counted, crop.voxel, viewpoints.positions,
-                        viewpoints.yaws, sensor, block=block, spacing=spacing)
+    res = gain_in_crop(cf, crop.origin, counted, crop.voxel, viewpoints.positions,
+                       viewpoints.yaws, sensor, block=block, spacing=spacing)
+    return dataclasses.replace(res, field=cf)
 
 
 def gain_in_crop(

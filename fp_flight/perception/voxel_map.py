@@ -394,9 +394,10 @@ class VoxelMap:
     def dense(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Dense crop of the voxels whose centres lie in [lo, hi] (world metres).
 
-        Returns ``(origin (3,), states (X, Y, Z) int8)``: ``origin`` is the world centre of
-        crop voxel (0, 0, 0), so crop voxel (i, j, k) has centre ``origin + (i, j, k) * voxel``
-        and map index ``round(origin / voxel - 0.5) + (i, j, k)``."""
+        Returns ``(origin (3,), states (X, Y, Z) int8)``: ``origin`` is the world min corner
+        of crop voxel (0, 0, 0) (the convention of every dense crop in fp_flight), so crop
+        voxel (i, j, k) has centre ``origin + ((i, j, k) + 0.5) * voxel`` and map index
+        ``round(origin / voxel) + (i, j, k)``."""
         lo = np.asarray(lo, np.float64)
         hi = np.asarray(hi, np.float64)
         i0, i1 = self._index_range(lo, hi)
@@ -410,7 +411,7 @@ class VoxelMap:
                 rows, lin = np.nonzero(inside)
                 ii = idx[rows, lin]
                 out[ii[:, 0], ii[:, 1], ii[:, 2]] = self._state[slots[rows], lin]
-        return (i0 + 0.5) * self.voxel, out
+        return i0 * self.voxel, out
 
     def changed_blocks_since(self, version: int) -> np.ndarray:
         """(K, 3) block coordinates whose *state* changed after map version ``version``."""

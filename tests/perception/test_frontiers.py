@@ -23,7 +23,7 @@ def brute_force(m, lo, hi):
         pad[1:-1, 1:-1, 2:],
     ]
     front = (s == FREE) & np.any([u == UNKNOWN for u in unknown], axis=0)
-    return origin + np.argwhere(front) * V
+    return origin + (np.argwhere(front) + 0.5) * V
 
 
 def as_set(points):

@@ -26,7 +26,7 @@ def snapshot(m):
     """Fused state and log-odds over the test volume, as comparable arrays."""
     origin, states = m.dense(np.full(3, -4.0), np.full(3, 4.0))
     grid = np.stack(np.meshgrid(*[np.arange(s) for s in states.shape], indexing="ij"), -1)
-    lo = m.log_odds(origin + grid.reshape(-1, 3) * V)
+    lo = m.log_odds(origin + (grid.reshape(-1, 3) + 0.5) * V)
     return states.copy(), lo
 
 

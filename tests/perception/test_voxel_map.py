@@ -116,7 +116,7 @@ def test_dense_crop_matches_queries_and_centres_filter():
     lo, hi = np.array([-2.0, -1.5, 0.0]), np.array([1.7, 2.2, 2.5])
     origin, states = m.dense(lo, hi)
     grid = np.stack(np.meshgrid(*[np.arange(s) for s in states.shape], indexing="ij"), -1)
-    centres = origin + grid.reshape(-1, 3) * V
+    centres = origin + (grid.reshape(-1, 3) + 0.5) * V
     assert np.all(centres >= lo - 1e-9) and np.all(centres <= hi + 1e-9)
     assert np.array_equal(states.reshape(-1), m.query(centres))
     assert (states == FREE).sum() > 100 and (states == OCCUPIED).sum() > 10
