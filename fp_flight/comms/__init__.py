@@ -1,6 +1,20 @@
 """WiFi-style exchange with the team over UDP: poses and status, current targets,
 viewpoints with gains and map deltas; HMAC-authenticated, replay-protected, held to a
-bandwidth budget (see :mod:`fp_flight.comms.team` and :mod:`fp_flight.comms.wire`)."""
+bandwidth budget (see :mod:`fp_flight.comms.team` and :mod:`fp_flight.comms.wire`).
+
+Use, from the control tick (never blocks)::
+
+    comms = comms_for_mission(mission, i, ("0.0.0.0", port), peer_addresses, clock, vmap)
+    comms.set_status(agent_status(position, velocity, yaw_deg, phase, target, done))
+    for m in comms.poll():          # receives, merges peers' deltas into vmap, sends
+        if m.kind is PeerKind.LOST: ...   # m.sender's area is now uncovered
+    comms.send_target(target, yaw_deg)   # when the plan changes
+    comms.send_viewpoints(ViewpointSet(...))
+    peers = [p for p in comms.peers.values() if p.alive]  # .status .target .viewpoints
+    log: comms.log_records() -> /uav{i}/comms messages
+
+``vmap`` must be the drone's VoxelMap with ``source_id == i``.
+"""
 
 from fp_flight.comms.payloads import PeerStatus, PeerTarget
 from fp_flight.comms.setup import agent_status, comms_for_mission
