@@ -60,6 +60,8 @@ TRUTH_PERIOD_NS = NS
 LANDED_GRACE_S = 5
 """Seconds every vehicle may stand landed and disarmed, after flying, with its agent still
 running (an autopilot failsafe or a pilot ended the flight) before the run ends."""
+TRUTH_BACKLOG_S = 2.0
+"""Sweeps queued for truth marking beyond this many seconds' worth are warned about."""
 PORT_RANGE = (20_000, 60_000)
 
 
@@ -219,6 +221,97 @@ def _stop_agents(agents: list[_Agent], each_second: Callable[[], None] | None) -
             a.proc.wait()
 
 
+class _Emulator:
+    """The fleet server with the mission's world, LiDARs, path meters and truth marking,
+    each on its own thread once started (mission time = the server's clock)."""
+
+    def __init__(self, setup: WorldSetup, flavor: str, mav_base: int, seed: int,
+                 truth: _Truth) -> None:
+        n = len(setup.starts)
+        self.server = Server(ServeOptions(vehicles=n, flavor=flavor, base_port=mav_base,
+                                          seed=seed, status_interval=0, quiet=True),
+                             configs=setup.vehicle_configs(flavor))
+        self.vehicles = self.server.fleet.vehicles
+        self.lidars = LidarService(setup, self.vehicles, self.server.clock, [truth.push])
+        self.lidars.attach(self.server.fleet)
+        self.path = _PathLength(self.vehicles)
+        self.server.fleet.callbacks.append(self.path)
+        self.truth = truth
+        self._threads = [threading.Thread(target=self.server.run, name="fleet", daemon=True),
+                         threading.Thread(target=truth.run, name="truth", daemon=True)]
+
+    def now_ns(self) -> int:
+        return self.server.clock.now_ns()
+
+    def start(self) -> None:
+        for t in self._threads:
+            t.start()
+
+    def crashed(self) -> int:
+        return sum(int(v.truth.crashed) for v in self.vehicles)
+
+    def close(self) -> None:
+        self.server.stop()
+        self.truth.inbox.put(None)
+        for t in self._threads:
+            if t.is_alive():
+                t.join(timeout=10.0)
+        self.server.close()
+        self.lidars.close()
+
+
+@dataclass
+class _Outcome:
+    """How the watched mission went (times in mission seconds)."""
+
+    reason: str = "time limit"
+    coverage: float = 0.0
+    t_target: float | None = None
+    now_s: float = 0.0
+    curve: list[tuple[float, float]] = field(default_factory=list)
+
+
+def _watch(mission: Mission, emu: _Emulator, agents: list[_Agent], log: LogWriter,
+           bar: _Progress) -> _Outcome:
+    """Log the truth every second until the mission ends; why it ended."""
+    out = _Outcome()
+    limit_ns = int(mission.success.time_limit * NS)
+    next_ns, flown, landed_s, lagging = TRUTH_PERIOD_NS, False, 0, False
+    while True:
+        while (now := emu.now_ns()) < next_ns:
+            time.sleep(min(0.05, (next_ns - now) / NS))
+        next_ns += TRUTH_PERIOD_NS
+        backlog = emu.truth.inbox.qsize()
+        if backlog > TRUTH_BACKLOG_S * mission.sensor.rate * len(emu.vehicles) and not lagging:
+            lagging = True
+            log.text(now, "warning", "truth", f"truth coverage lags the sensors by {backlog} "
+                     "sweeps (CPU-bound): the coverage logged is behind")
+        out.coverage, per = emu.truth.coverage()
+        _log_truth(log, now, emu.vehicles, out.coverage, per)
+        out.now_s = now / NS
+        out.curve.append((out.now_s, out.coverage))
+        bar.update(now, out.coverage)
+        if out.coverage >= mission.success.coverage:
+            out.t_target, out.reason = out.now_s, "coverage reached"
+            return out
+        if emu.crashed():
+            out.reason = "collision"
+            return out
+        flown = flown or any(not v.truth.landed for v in emu.vehicles)
+        down = flown and all(v.truth.landed and not v.truth.armed for v in emu.vehicles)
+        landed_s = landed_s + 1 if down else 0
+        if landed_s > LANDED_GRACE_S:
+            out.reason = "every vehicle landed (autopilot failsafe or pilot)"
+            return out
+        if all(a.exited for a in agents):
+            ok = all(a.proc.returncode == 0 for a in agents)
+            out.reason = ("nothing reachable left to explore" if ok
+                          else f"agents exited (see {agents[0].console.name})")
+            return out
+        if now >= limit_ns:
+            return out
+
+
 def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> MissionSummary:
     """Run ``mission`` in real time (module doc); writes ``<name>-truth.mcap``, the
     agents' logs and ``<name>.summary.json`` in ``out_dir``."""
@@ -236,91 +329,41 @@ def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> Miss
                      else f"tcp://127.0.0.1:{mav_base + 10 * i}",
                      f"udp://127.0.0.1:{setup.scan_port(i)}", mission_file, out_dir)
               for i in range(n)]
-    server: Server | None = None
-    service: LidarService | None = None
-    threads: list[threading.Thread] = []
     log_path = out_dir / f"{mission.name}-truth.mcap"
     log = LogWriter(log_path, metadata=run_metadata(
         mission, _text(mission), mode="realtime", agents=" ".join(a.log.name for a in agents)))
     log.message(topics.MISSION, 0, mission_message(mission))
-    bar: _Progress | None = None
+    emu: _Emulator | None = None
+    outcome = _Outcome()
     wall0 = wall1 = time.perf_counter()
-    curve: list[tuple[float, float]] = []
-    coverage, t_target, reason, now_s = 0.0, None, "time limit", 0.0
+    crashed = 0
     try:
         _await_agents(agents, setup)
-    except RuntimeError as err:
-        reason = str(err)
-    else:
-        server = Server(ServeOptions(vehicles=n, flavor=flavor, base_port=mav_base,
-                                     seed=mission.seed, status_interval=0, quiet=True),
-                        configs=setup.vehicle_configs(flavor))
-        service = LidarService(setup, server.fleet.vehicles, server.clock, [truth.push])
-        service.attach(server.fleet)
-        path = _PathLength(server.fleet.vehicles)
-        server.fleet.callbacks.append(path)
-        threads = [threading.Thread(target=server.run, name="fleet", daemon=True),
-                   threading.Thread(target=truth.run, name="truth", daemon=True)]
-        for t in threads:
-            t.start()
+        emu = _Emulator(setup, flavor, mav_base, mission.seed, truth)
+        emu.start()
         bar, wall0 = _Progress(mission, progress), time.perf_counter()
-        limit_ns = int(mission.success.time_limit * NS)
-        next_ns = TRUTH_PERIOD_NS
-        flown, landed_s = False, 0
-        while True:
-            while (now := server.clock.now_ns()) < next_ns:
-                time.sleep(min(0.05, (next_ns - now) / NS))
-            next_ns += TRUTH_PERIOD_NS
-            coverage, per = truth.coverage()
-            _log_truth(log, now, server.fleet.vehicles, coverage, per)
-            now_s = now / NS
-            curve.append((now_s, coverage))
-            bar.update(now, coverage)
-            if coverage >= mission.success.coverage:
-                t_target, reason = now_s, "coverage reached"
-                break
-            if any(v.truth.crashed for v in server.fleet.vehicles):
-                reason = "collision"
-                break
-            flown = flown or any(not v.truth.landed for v in server.fleet.vehicles)
-            down = flown and all(v.truth.landed and not v.truth.armed
-                                 for v in server.fleet.vehicles)
-            landed_s = landed_s + 1 if down else 0
-            if landed_s > LANDED_GRACE_S:
-                reason = "every vehicle landed (autopilot failsafe or pilot)"
-                break
-            if all(a.exited for a in agents):
-                reason = ("nothing reachable left to explore"
-                          if all(a.proc.returncode == 0 for a in agents)
-                          else "agents exited (see " + agents[0].console.name + ")")
-                break
-            if now >= limit_ns:
-                break
-    finally:
-        wall1 = time.perf_counter()
-        if bar is not None:
+        try:
+            outcome = _watch(mission, emu, agents, log, bar)
+        finally:
+            wall1 = time.perf_counter()
             bar.close()
-        _stop_agents(agents, None if server is None else lambda: _log_truth(
-            log, server.clock.now_ns(), server.fleet.vehicles, *truth.coverage()))
-        crashed = 0
-        if server is not None:
-            crashed = sum(int(v.truth.crashed) for v in server.fleet.vehicles)
-            server.stop()
-        truth.inbox.put(None)
-        for t in threads:
-            t.join(timeout=10.0)
-        if server is not None:
-            server.close()
-        if service is not None:
-            service.close()
+    except RuntimeError as err:  # an agent did not start
+        outcome.reason = str(err)
+    finally:
+        _stop_agents(agents, None if emu is None else lambda: _log_truth(
+            log, emu.now_ns(), emu.vehicles, *truth.coverage()))
+        if emu is not None:
+            crashed = emu.crashed()
+            emu.close()
         log.close()
     wall = wall1 - wall0
     summary = MissionSummary(
         mission=mission.name, seed=mission.seed,
-        success=t_target is not None and crashed == 0, reason=reason,
-        sim_time_s=now_s, wall_time_s=wall, speed_x=now_s / max(wall, 1e-9),
-        coverage=coverage, time_to_target_s=t_target, coverage_curve=curve,
-        path_length_m=path.metres if server is not None else [0.0] * n,
+        success=outcome.t_target is not None and crashed == 0, reason=outcome.reason,
+        sim_time_s=outcome.now_s, wall_time_s=wall, speed_x=outcome.now_s / max(wall, 1e-9),
+        coverage=outcome.coverage, time_to_target_s=outcome.t_target,
+        coverage_curve=outcome.curve,
+        path_length_m=emu.path.metres if emu is not None else [0.0] * n,
         collisions=crashed, log=str(log_path), **_from_agent_logs(agents))
     (out_dir / f"{mission.name}.summary.json").write_text(json.dumps(asdict(summary), indent=2))
     return summary
