@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import json
+import socket
 import subprocess
 import sys
 import time
@@ -213,3 +214,45 @@ def test_serve_mission_with_mesh_world_takes_the_mesh_bounds(tmp_path: Path) -> 
     assert np.allclose(setup.world.hi, [8.0, 6.0, 0.0])
     assert setup.lidar.points == 500 and len(setup.starts) == 2
     assert [(s.x, s.y) for s in setup.starts] == [(1.0, 1.0), (1.0, 3.0)]
+
+
+@pytest.mark.timeout(60)
+def test_realtime_watch_ends_on_collision_and_time_limit(tmp_path: Path) -> None:
+    from emulator.missions import _Progress
+    from emulator.realtime import (
+        _Agent,
+        _Emulator,
+        _free_base,
+        _stop_agents,
+        _Truth,
+        _watch,
+        world_setup,
+    )
+    from fp_flight.logging import LogWriter
+    from fp_flight.mission import mission_from_dict
+
+    mission = mission_from_dict({  # home on a 1 m platform, where the LiDAR sees
+        "world": {"size": [12.0, 12.0]}, "team": {"starts": [{"x": 1.0, "y": 1.0, "z": 1.0}]},
+        "sensor": {"points": 500}, "success": {"time_limit": 2.0}})
+    setup = world_setup(mission, _free_base(1, 1, socket.SOCK_DGRAM))
+    truth_grid = setup.world.ground_truth(mission.map.voxel)
+    idle = [sys.executable, "-c", "import time; time.sleep(60)"]
+    for crash in (False, True):
+        truth = _Truth([ObservedVolume(truth_grid, mission.sensor.range)])
+        emu = _Emulator(setup, "px4", _free_base(1, 1, socket.SOCK_DGRAM), 0, truth)
+        agents = [_Agent(0, subprocess.Popen(idle), tmp_path / "none.mcap", tmp_path / "c")]
+        log = LogWriter(tmp_path / f"truth-{crash}.mcap")
+        emu.start()
+        if crash:
+            emu.vehicles[0].crash("test: hit a tree")
+        try:
+            out = _watch(mission, emu, agents, log, _Progress(mission, False))
+        finally:
+            _stop_agents(agents, None)
+            emu.close()
+            log.close()
+        assert agents[0].exited  # SIGTERM reached it
+        assert out.reason == ("collision" if crash else "time limit")
+        assert out.curve and out.curve[0][0] == pytest.approx(1.0, abs=0.2)
+        assert emu.lidars.sweeps >= (5 if crash else 15)  # 10 Hz while it ran
+        assert truth.volumes[0].rays > 0  # sweeps reached the truth thread
