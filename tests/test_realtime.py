@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import base64
 import json
 import socket
 import subprocess
@@ -148,6 +149,25 @@ time_limit = 60.0
     states = [m.json() for m in agent.messages({"/uav0/state"})]
     assert any(st["mode"] == "OFFBOARD" for st in states)
     assert states[-1]["landed"] and not states[-1]["armed"]  # SIGTERM -> landed
+    # the emulator's coverage (voxels the rays crossed) agrees with the agent's own map
+    cov = {round(m.log_time_ns / 1e9): m.json()["team"]
+           for m in LogReader(out / "rt-truth.mcap").messages({"/truth/coverage"})}
+    grids = [m for m in LogReader(out / "rt-uav0.mcap").messages({"/uav0/map_grid"})
+             if round(m.log_time_ns / 1e9) in cov]
+    assert grids
+    from emulator.missions import build_world
+    from fp_flight.mission import load_mission
+
+    truth_grid = build_world(load_mission(mission)).ground_truth(0.2)
+    g = grids[-1].json()
+    cells = np.frombuffer(base64.b64decode(g["data"]), np.uint8)
+    ny, nx = g["row_count"], g["column_count"]
+    known = np.argwhere(cells.reshape(-1, ny, nx) > 0)[:, ::-1]  # x, y, z cell indices
+    corner = np.array([g["pose"]["position"][c] for c in "xyz"])
+    map_cov = truth_grid.coverage(corner + (known + 0.5) * 0.2)
+    t = round(grids[-1].log_time_ns / 1e9)  # the agent's clock: within ~0.5 s of ours
+    near = [cov[k] for k in (t - 1, t, t + 1) if k in cov]
+    assert min(near) - 0.03 <= map_cov <= max(near) + 0.03, (map_cov, near)
 
 
 def test_serve_world_without_mission_forest_and_mesh(tmp_path: Path) -> None:
