@@ -93,7 +93,7 @@ class TeamConfig(_Section):
     flavor: Literal["px4", "ardupilot"] = "px4"
     starts: list[StartPose] | None = None
     spacing: float = Field(2.0, gt=0)
-    takeoff_altitude: float = Field(0.9, gt=0, description="m above the start")
+    takeoff_altitude: float = Field(1.2, gt=0, description="m above the start")
     drone_radius: float = Field(0.25, gt=0, description="collision radius, m")
 
     @model_validator(mode="after")
@@ -116,10 +116,11 @@ class SensorConfig(_Section):
     """The exploration sensor, as the emulator models it and the agent assumes it.
 
     ``lidar``: Livox Mid-360-like (360 deg horizontal, ``fov_v_min``..``fov_v_max``
-    vertical, non-repetitive pattern), upright by default: flown low (see
-    ``limits.altitude``) it sees the ground from about 7 m out, which keeps the height
-    observable for scan matching (at 1.5 m with a 10 m range it would see no ground), and
-    its upward half sees the whole exploration band.
+    vertical, non-repetitive pattern), mounted pitched 30 deg nose down by default: the
+    forward half sees the ground within range, which keeps the height observable for scan
+    matching (upright at 1.5 m with a 10 m range it sees no ground and height drifts by
+    metres; inverted, -52..+7, it sees mostly flat ground and drifts horizontally), and
+    the backward half looks up through the whole exploration band.
     ``depth``: a depth camera ``fov_h`` x ``fov_v``.
     ``range`` is the maximum range (m); ``axis_range`` optionally limits it per body axis
     (x, y, z), as the paper's flights did. ``mount_pitch`` tilts the sensor down (deg) so
@@ -135,7 +136,7 @@ class SensorConfig(_Section):
     fov_h: float = Field(360.0, gt=0, le=360)
     fov_v_min: float = -7.0
     fov_v_max: float = 52.0
-    mount_pitch: float = 0.0
+    mount_pitch: float = Field(30.0, ge=-90, le=90, description="deg, nose down")
     width: int = Field(160, ge=8, description="depth camera image width, px")
     height: int = Field(120, ge=8, description="depth camera image height, px")
     noise: float = Field(0.02, ge=0, description="range noise std, m")
@@ -167,7 +168,7 @@ class LimitsConfig(_Section):
     vz_max: float = Field(0.5, gt=0, description="m/s")
     yaw_rate_max: float = Field(45.0, gt=0, description="deg/s")
     altitude: tuple[float, float] = Field(
-        (0.7, 1.2), description="flight band for viewpoints and paths (world z, m)"
+        (1.0, 1.4), description="flight band for viewpoints and paths (world z, m)"
     )
     setpoint_rate: float = Field(20.0, ge=20, description="Hz")
     safety_margin: float = Field(0.3, ge=0, description="added to the drone radius, m")

@@ -54,9 +54,16 @@ class SensorModel:
 
     @classmethod
     def from_mission(cls, cfg: SensorConfig) -> SensorModel:
-        """The sensor of a mission file (``mount_pitch`` shifts the vertical band)."""
-        return cls(cfg.range, cfg.fov_h, cfg.fov_v_min + cfg.mount_pitch,
-                   cfg.fov_v_max + cfg.mount_pitch)
+        """The sensor of a mission file, in the body frame. A 360 deg sensor pitched by
+        ``mount_pitch`` sees ``fov_v - pitch`` ahead and ``fov_v + pitch`` behind; the
+        azimuth-independent model here keeps the union of the two (an approximation that
+        credits a little unknown the sensor only sees on one side)."""
+        p = cfg.mount_pitch
+        if cfg.fov_h >= 360.0:
+            lo, hi = cfg.fov_v_min - abs(p), cfg.fov_v_max + abs(p)
+        else:  # a forward-looking camera: its band just tilts
+            lo, hi = cfg.fov_v_min - p, cfg.fov_v_max - p
+        return cls(cfg.range, cfg.fov_h, max(-90.0, lo), min(90.0, hi))
 
 
 @dataclass(frozen=True)

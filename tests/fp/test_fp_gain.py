@@ -100,7 +100,11 @@ def test_bad_input():
 def test_sensor_from_mission_config():
     m = SensorModel.from_mission(SensorConfig(range=12.0, fov_h=80.0, fov_v_min=-30,
                                              fov_v_max=30, mount_pitch=5.0, model="depth"))
-    assert (m.range, m.fov_h, m.fov_v_min, m.fov_v_max) == (12.0, 80.0, -25.0, 35.0)
+    # mount_pitch is nose down: a forward camera's band tilts down
+    assert (m.range, m.fov_h, m.fov_v_min, m.fov_v_max) == (12.0, 80.0, -35.0, 25.0)
+    # a pitched 360 deg LiDAR sees lower ahead and higher behind: the union is kept
+    lidar = SensorModel.from_mission(SensorConfig(fov_v_min=-7, fov_v_max=52, mount_pitch=30))
+    assert (lidar.fov_v_min, lidar.fov_v_max) == (-37.0, 82.0)
 
 
 def test_forest_gains_are_sane():
