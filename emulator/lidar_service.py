@@ -1,7 +1,8 @@
 """A world and LiDARs for served vehicles: scans over UDP, collisions crash.
 
-``fp-emulator serve --forest sparse | --world FILE | --mission M.toml`` attaches a
-:class:`LidarService` to the server's fleet (its per-step callback hook). Every vehicle's
+``fp-emulator serve --forest sparse | --world FILE | --mission M.toml`` (see
+:mod:`emulator.serve_cli`) attaches a :class:`LidarService` to the server's fleet (its
+per-step callback hook). Every vehicle's
 LiDAR is cast from the vehicle's true pose at the sensor rate, on the emulator clock (so
 ``--speedup`` speeds scans up too), and each sweep goes as UDP datagrams (wire format in
 ``emulator/sensors/stream.py``) to ``scan_host:scan_base_port + i`` (default
@@ -20,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -195,51 +195,5 @@ def mesh_bounds(path: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
     return tuple(float(c) for c in lo), tuple(float(c) for c in hi)
 
 
-def serve_cli(args: argparse.Namespace) -> int:
-    """``fp-emulator serve``: plain autopilots, or with a world and LiDARs when
-    ``--forest``, ``--world`` or ``--mission`` is given."""
-    from emulator.autopilot.server import serve
-
-    if not args.mission:
-        args.vehicles = 1 if args.vehicles is None else args.vehicles
-        args.flavor = args.flavor or "px4"
-    if not (args.world or args.forest or args.mission):
-        return serve(args)
-    if not 1 <= args.scan_base_port <= 65535 - (args.vehicles or 1):
-        print(f"fp-emulator serve: --scan-base-port {args.scan_base_port} leaves no room "
-              f"for the vehicles", file=sys.stderr)
-        return 2
-    try:
-        if args.mission:
-            from emulator.realtime import mission_world_setup
-
-            setup = mission_world_setup(args.mission, args)
-        else:
-            setup = cli_world_setup(args)
-    except WorldError as err:
-        print(f"fp-emulator serve: {err}", file=sys.stderr)
-        return 2
-    services: list[LidarService] = []
-
-    def attach(server) -> None:
-        service = LidarService(setup, server.fleet.vehicles, server.clock)
-        service.attach(server.fleet)
-        services.append(service)
-        if not args.quiet:
-            print(f"world {setup.world.name}: {setup.world.triangle_count} triangles, "
-                  f"LiDAR {setup.lidar.points} points at {setup.lidar.rate:g} Hz, scans of "
-                  f"vehicle i to udp {setup.scan_host}:{setup.scan_base_port}+i", flush=True)
-
-    try:
-        return serve(args, setup=attach,
-                     configs=setup.vehicle_configs(args.flavor, args.signing_key))
-    finally:
-        for s in services:
-            s.close()
-            if s.errors:
-                print(f"fp-emulator serve: {s.errors} LiDAR sweep error(s), last: "
-                      f"{s.last_error}", file=sys.stderr)
-
-
 __all__ = ["LidarService", "ScanObserver", "StartPose", "WorldSetup", "body_pose",
-           "cli_world_setup", "mesh_bounds", "serve_cli"]
+           "cli_world_setup", "mesh_bounds"]
