@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.command == "serve":
-            from emulator.lidar_service import serve_cli
+            from emulator.serve_cli import serve_cli
 
             return serve_cli(args)
         from emulator.missions import run_cli
