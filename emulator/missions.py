@@ -23,9 +23,11 @@ import numpy as np
 from emulator.autopilot import Vehicle, VehicleConfig
 from emulator.cli import UsageError
 from emulator.clock import SimClock
+from emulator.radio import RadioModel, RadioRelay
 from emulator.sensors import Lidar, LidarConfig
 from emulator.world import GroundTruth, World, WorldError, make_world
 from fp_flight.agent import Agent, pose_matrix
+from fp_flight.comms import comms_for_mission
 from fp_flight.logging import LogWriter, mission_message, run_metadata, topics, yaw_quat
 from fp_flight.mission import Mission, load_mission
 from fp_flight.perception.scan import Scan
@@ -159,6 +161,7 @@ class Lockstep:
         self.log.message(topics.MISSION, 0, mission_message(mission))
         self.drones = [_Drone(mission, i, self.world, self.clock, self.log)
                        for i in range(mission.team.count)]
+        self.relay = self._radio() if len(self.drones) > 1 else None
         self.dt_ns = int(NS / mission.limits.setpoint_rate)
         self.scan_ns = int(NS / mission.sensor.rate)
         self.limit_ns = int(mission.success.time_limit * NS)
@@ -170,6 +173,19 @@ class Lockstep:
         self.linked = [True] * len(self.drones)
         self._bar = _Progress(mission, progress)
         self._wall0 = time.perf_counter()
+
+    def _radio(self) -> RadioRelay:
+        """Real UDP links between the agents, through a relay that applies the mission's
+        radio model (range, loss, latency, bandwidth) to the true positions."""
+        r = self.mission.radio
+        relay = RadioRelay(range(len(self.drones)), RadioModel.of(
+            r.range, r.loss, r.latency, r.bandwidth, seed=self.mission.seed))
+        for d in self.drones:
+            comms = comms_for_mission(self.mission, d.id, ("127.0.0.1", 0),
+                                      relay.peers_of(d.id), self.clock, d.agent.map)
+            relay.set_endpoint(d.id, comms.address)
+            d.agent.attach_comms(comms)
+        return relay
 
     def step(self) -> str | None:
         """One control tick of the whole fleet; the reason the mission ended, or None."""
@@ -189,6 +205,8 @@ class Lockstep:
             d.agent.step()
             if linked:
                 d.pump()
+        if self.relay is not None:
+            self.relay.step(now, {d.id: d.vehicle.truth.position_enu for d in self.drones})
         if now < self._next_truth:
             return None
         self._next_truth += NS
@@ -217,6 +235,10 @@ class Lockstep:
     def close(self) -> MissionSummary:
         """Close the log, write ``<name>.summary.json`` and return the summary."""
         self._bar.close()
+        if self.relay is not None:
+            for d in self.drones:
+                d.agent.comms.close()
+            self.relay.close()
         self.log.close()
         summary = _summarise(self.mission, self.drones, self.clock.now_ns() / NS,
                              time.perf_counter() - self._wall0, self.coverage, self.t_target,

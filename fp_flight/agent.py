@@ -26,8 +26,15 @@ from threadpoolctl import threadpool_limits
 
 from fp_flight.agent_log import AgentLog
 from fp_flight.clock import NS_PER_S, Clock
+from fp_flight.comms import PeerKind, TeamComms, agent_status
 from fp_flight.control.limiter import Geofence, SetpointLimiter
-from fp_flight.control.paths import DenseCrop, crop_of, path_on_field
+from fp_flight.control.paths import (
+    DenseCrop,
+    crop_of,
+    path_blocked,
+    path_on_field,
+    remaining_path,
+)
 from fp_flight.control.setpoint import Setpoint
 from fp_flight.control.trajectory import Trajectory
 from fp_flight.fp import (
@@ -35,8 +42,10 @@ from fp_flight.fp import (
     Priorities,
     SensorModel,
     Viewpoints,
+    ViewpointSet,
     generate_viewpoints,
     information_gain,
+    merge_viewpoints,
 )
 from fp_flight.mission import Mission
 from fp_flight.perception import FrontierTracker, LidarOdometry, OdometryConfig, VoxelMap
@@ -54,6 +63,11 @@ VISITED_RADIUS = 1.0
 what is still unknown there cannot be seen from there."""
 REACHED_TOLERANCE = 0.4
 """A target counts as reached within this distance (m)."""
+SAME_TARGET_RADIUS = 0.3
+"""A new plan's target this close (m) to the one being flown is the same target."""
+PEER_TARGET_RADIUS = 2.0
+"""Viewpoints within this distance (m) of a live peer's target are left to that peer."""
+COMMS_LOG_PERIOD_NS = NS_PER_S
 
 
 def pose_matrix(position: np.ndarray, yaw_deg: float, pitch_deg: float = 0.0) -> np.ndarray:
@@ -104,6 +118,8 @@ class _Snapshot:
     frontiers: np.ndarray
     directions: np.ndarray
     crop: DenseCrop
+    peer_viewpoints: list[ViewpointSet]
+    peer_targets: np.ndarray
 
 
 @dataclass
@@ -157,7 +173,7 @@ class Agent:
         self.visited = np.zeros((0, 3))
         self.clearance = mission.team.drone_radius + mission.limits.safety_margin
         self.T_body_sensor = mount_transform(mission.sensor.mount_pitch)
-        self.map = VoxelMap(voxel=mission.map.voxel, bounds=(lo, hi))
+        self.map = VoxelMap(voxel=mission.map.voxel, bounds=(lo, hi), source_id=drone_id)
         self.frontiers = FrontierTracker(self.map, (lo, hi))
         self.odometry = LidarOdometry(
             OdometryConfig(max_range=mission.sensor.range, min_range=mission.sensor.min_range,
@@ -183,6 +199,8 @@ class Agent:
         self._pose = pose_matrix(self.start_position, start.yaw)
         self._plan: Plan | None = None
         self._trajectory: Trajectory | None = None
+        self._flying_path = np.zeros((0, 3))
+        self._flying_target = np.zeros(3)
         self._next_plan_ns = 0
         self._no_target_since: int | None = None
         self._was_ready = False
@@ -191,6 +209,13 @@ class Agent:
         self._worker: threading.Thread | None = None
         self._done_plan: Plan | None = None
         self._lock = threading.Lock()
+        self.comms: TeamComms | None = None
+        self._next_comms_log = 0
+
+    def attach_comms(self, comms: TeamComms) -> None:
+        """Share map deltas, status, targets and viewpoints with the team through
+        ``comms`` (built on this agent's ``map``, e.g. with ``comms_for_mission``)."""
+        self.comms = comms
 
     # ------------------------------------------------------------------ loop
     def step(self) -> None:
@@ -203,6 +228,8 @@ class Agent:
         for scan in self.scans.poll():
             self._perceive(scan)
         self._track_distance()
+        if self.comms is not None:
+            self._exchange(now)
         ready = self.link.phase == Phase.READY
         if ready and not self._was_ready:
             st = self.link.state
@@ -255,6 +282,31 @@ class Agent:
             self.status.path_length += float(np.linalg.norm(p - self._last_truthful))
         self._last_truthful = p
 
+    # ------------------------------------------------------------------ comms
+    def _exchange(self, now: int) -> None:
+        st, comms = self.status, self.comms
+        comms.set_status(agent_status(self.position, self.link.state.velocity, st.yaw_deg,
+                                      st.phase, st.target, st.exploring_done))
+        for m in comms.poll():
+            if m.kind in (PeerKind.LOST, PeerKind.BACK, PeerKind.JOINED) and self.log:
+                self.log.event(now, "info", f"peer uav{m.sender}: {m.kind.name.lower()}")
+        if self.log is not None and now >= self._next_comms_log:
+            self._next_comms_log = now + COMMS_LOG_PERIOD_NS
+            self.log.comms(now, comms.log_records())
+
+    def _peer_viewpoints(self) -> list[ViewpointSet]:
+        if self.comms is None:
+            return []
+        return [p.viewpoints for p in self.comms.peers.values()
+                if p.alive and p.viewpoints is not None and len(p.viewpoints)]
+
+    def _peer_targets(self) -> np.ndarray:
+        if self.comms is None:
+            return np.zeros((0, 3))
+        t = [p.target.position for p in self.comms.peers.values()
+             if p.alive and p.target is not None and p.target.position is not None]
+        return np.asarray(t, float).reshape(-1, 3)
+
     # --------------------------------------------------------------- planning
     def _snapshot(self, now: int) -> _Snapshot:
         frontiers, directions = self.frontiers.update()
@@ -263,7 +315,8 @@ class Agent:
         margin = self.clearance + 2 * self.map.voxel
         lo, hi = np.minimum(lo, position - margin), np.maximum(hi, position + margin)
         return _Snapshot(now, position, frontiers.copy(), directions.copy(),
-                         crop_of(self.map, lo, hi))
+                         crop_of(self.map, lo, hi), self._peer_viewpoints(),
+                         self._peer_targets())
 
     def _maybe_plan(self, now: int) -> None:
         if self.background:
@@ -294,6 +347,11 @@ class Agent:
         mp, lim = self.mission.planner, self.mission.limits
         vps = generate_viewpoints(snap.crop, snap.frontiers, snap.directions, self.clearance,
                                   self.flight_band)
+        if snap.peer_viewpoints:  # the merged pool xi^M: own viewpoints first, then peers'
+            own = ViewpointSet(vps.positions, vps.yaws, np.zeros(len(vps.positions)),
+                               np.full(len(vps.positions), self.id))
+            pool = merge_viewpoints([own, *snap.peer_viewpoints], mp.merge_radius).viewpoints
+            vps = Viewpoints(pool.positions, pool.yaws, np.full(len(pool), -1))
         n = len(vps.positions)
         empty = np.zeros(0)
         if n == 0:
@@ -308,9 +366,11 @@ class Agent:
         else:
             scores = greedy_scores(g.distances, gains=g.gains, weights=self.weights)
         scores = np.where(g.gains > 0, scores, -np.inf)
-        if len(self.visited):
-            near = np.linalg.norm(vps.positions[:, None, :] - self.visited[None], axis=2)
-            scores[near.min(axis=1) < VISITED_RADIUS] = -np.inf
+        for taken, radius in ((self.visited, VISITED_RADIUS),
+                              (snap.peer_targets, PEER_TARGET_RADIUS)):
+            if len(taken):
+                near = np.linalg.norm(vps.positions[:, None, :] - taken[None], axis=2)
+                scores[near.min(axis=1) < radius] = -np.inf
         current = self._plan.target if self._plan is not None else None
         best = choose_target(scores, vps.positions, current, self.weights)
         target = path = None
@@ -336,6 +396,11 @@ class Agent:
         st.target = plan.target
         if self.log is not None:
             self.log.plan(self.clock.now_ns(), plan)
+        if self.comms is not None and plan.viewpoints is not None:
+            self.comms.send_target(plan.target, plan.target_yaw_deg)
+            v = plan.viewpoints
+            self.comms.send_viewpoints(ViewpointSet(v.positions, v.yaws, plan.gains,
+                                                    np.full(len(v.positions), self.id)))
         if plan.target is None or plan.path is None:
             self._trajectory = None
             if self._no_target_since is None:
@@ -345,15 +410,33 @@ class Agent:
             return
         self._no_target_since = None
         st.exploring_done = False
+        now = self.clock.now_ns()
+        if self._keep_flying(plan, now):
+            plan.path = self._flying_path
+            return
         last = self.limiter.last
         start_v = None if last is None else np.asarray(last.velocity)
         path = plan.path.copy()
         path[0] = self.position  # the drone moved while the plan was computed
         self._trajectory = Trajectory.along(
-            path, start_time_ns=self.clock.now_ns(), limits=self.mission.limits,
+            path, start_time_ns=now, limits=self.mission.limits,
             start_yaw_deg=self.status.yaw_deg, end_yaw_deg=plan.target_yaw_deg,
             start_velocity=start_v,
         )
+        self._flying_path = path
+        self._flying_target = plan.target.copy()
+
+    def _keep_flying(self, plan: Plan, now: int) -> bool:
+        """Keep the trajectory being flown when the plan keeps its target and the rest of
+        the path is still clear: replanning every round from a moving drone only adds
+        kinks, and with them overshoot towards obstacles."""
+        if self._trajectory is None or self._trajectory.done(now):
+            return False
+        if np.linalg.norm(plan.target - self._flying_target) > SAME_TARGET_RADIUS:
+            return False
+        ahead = remaining_path(self._flying_path, self.position)
+        return not path_blocked(self.map, ahead, self.clearance,
+                                allow_unknown=self.mission.limits.fly_unknown)
 
     # ---------------------------------------------------------------- control
     def _control(self, now: int) -> None:

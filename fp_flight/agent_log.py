@@ -160,6 +160,11 @@ class AgentLog:
             return
         self.w.message(self.topic(f"mavlink/{direction}"), self.clock.now_ns(), body)
 
+    def comms(self, now: int, records: list[dict[str, Any]]) -> None:
+        """Per-link cumulative counters (``TeamComms.log_records()``) on ``/uav{i}/comms``."""
+        for rec in records:
+            self.w.message(self.topic("comms"), now, rec)
+
     def link_event(self, ev: LinkEvent) -> None:
         self.w.text(ev.t_ns, ev.level, f"uav{self.i}", ev.text, drone=self.i)
 

@@ -171,7 +171,9 @@ class LimitsConfig(_Section):
         (1.0, 1.4), description="flight band for viewpoints and paths (world z, m)"
     )
     setpoint_rate: float = Field(20.0, ge=20, description="Hz")
-    safety_margin: float = Field(0.3, ge=0, description="added to the drone radius, m")
+    safety_margin: float = Field(
+        0.5, ge=0, description="added to the drone radius, m (>= the braking distance "
+        "v_max^2 / 2 a_max, so a swing wide on a turn cannot reach a trunk)")
     min_separation: float = Field(1.5, gt=0, description="between drones, m")
     geofence_margin: float = Field(1.0, ge=0, description="beyond the exploration bounds, m")
     fly_unknown: bool = Field(

@@ -137,7 +137,7 @@ def test_pilot_takes_over_and_agent_stops_commanding(tmp_path):
     gcs = _GroundStation()
     gcs.mav.command_long_send(1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 3, 0, 0, 0, 0, 0)
     drone.vehicle.receive(gcs.take(), link=1)
-    for _ in range(10):
+    for _ in range(30):  # the mode reaches the link with the next 1 Hz HEARTBEAT
         run.step()
     link = drone.agent.link
     assert link.phase == "PILOT"
@@ -184,3 +184,24 @@ def test_bad_mission_exits_2_with_one_line(tmp_path):
     assert res.returncode == 2
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and "team.count" in lines[0] and "bad.toml" in lines[0]
+
+
+def test_three_drones_share_maps_over_a_limited_radio(tmp_path):
+    import socket
+
+    from fp_flight.comms import seal
+    from fp_flight.comms.wire import MsgType
+
+    run = Lockstep(load_mission(CI_MISSION, ["name=team3", "team.count=3", "radio.range=10",
+                                             "success.time_limit=120"]), tmp_path)
+    victim = run.drones[0].agent.comms
+    forged = seal(b"not-the-team-key", MsgType.STATUS, 1, 1, 0, b"\x00" * 32)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.sendto(forged, victim.address)
+    summary = run.run()
+    assert summary.success, summary.reason
+    assert summary.collisions == 0
+    assert victim.dropped()["bad_hmac"] >= 1
+    merged = [sum(r["bytes_rx"] for r in d.agent.comms.log_records()) for d in run.drones]
+    assert all(b > 0 for b in merged)  # every drone received its peers' deltas and status
+    assert len(run.drones[0].agent.map.sources) > 1  # and merged peers' map layers
