@@ -2,11 +2,12 @@
 gains -> Frontier Prioritization -> planner -> path -> limited setpoints -> MAVLink.
 
 :class:`Agent` is steppable: ``step()`` runs one control tick (at the mission's setpoint
-rate, >= 20 Hz). Perception runs per scan inside the tick. Planning (viewpoints, routed
-gains, prioritisation, target choice, path) runs every ``planner.replan_period`` seconds
-on a snapshot of the map (frontiers and a dense crop taken in the tick): inline in
-lockstep runs (deterministic), or on a worker thread in real flights
-(``background=True``), so the control loop keeps streaming setpoints while a fit runs.
+rate, >= 20 Hz). Perception (per scan), the exchange with peers and planning (viewpoints,
+routed gains, prioritisation, target choice, path, every ``planner.replan_period``
+seconds) run inline in the tick in lockstep runs (deterministic), or on one worker thread
+beside the control loop in real flights (``background=True``), so setpoints keep
+streaming at the setpoint rate while a scan registers or a mixture fits. The map and what
+is built on it belong to that one thread.
 
 Frames: world ENU (metres) throughout; the vehicle link converts to the autopilot's NED.
 The plan lives in the map's frame (the odometry estimate); setpoints are shifted by the
@@ -207,8 +208,7 @@ class Agent:
         self._started = False
         self._last_truthful: np.ndarray | None = None
         self._worker: threading.Thread | None = None
-        self._done_plan: Plan | None = None
-        self._lock = threading.Lock()
+        self._stop = threading.Event()
         self.comms: TeamComms | None = None
         self._next_comms_log = 0
 
@@ -219,34 +219,65 @@ class Agent:
 
     # ------------------------------------------------------------------ loop
     def step(self) -> None:
-        """One control tick: read the vehicle and the scans, plan when due, send a setpoint."""
+        """One control tick: read the vehicle, send a setpoint; inline (lockstep) also
+        perceive, exchange with peers and plan when due."""
         now = self.clock.now_ns()
         self.link.update()
         if not self._started:
-            self.link.start()
             self._started = True
-        for scan in self.scans.poll():
-            self._perceive(scan)
+            self.link.start()
+            if self.background:
+                self._worker = threading.Thread(target=self._work, daemon=True,
+                                                name=f"uav{self.id}-perception-planning")
+                self._worker.start()
         self._track_distance()
-        if self.comms is not None:
-            self._exchange(now)
         ready = self.link.phase == Phase.READY
         if ready and not self._was_ready:
             st = self.link.state
             self.limiter.reset(st.position, st.yaw_deg, now)
             self._next_plan_ns = now
         self._was_ready = ready
+        if not self.background:
+            self._think(now, ready)
         if ready:
-            self._maybe_plan(now)
             self._control(now)
         self.status.phase = self.link.phase.value
         if self.log is not None:
             self.log.tick(now, self)
 
+    def _think(self, now: int, ready: bool) -> bool:
+        """Scans -> odometry -> map, peers' messages, and a plan when one is due; the map
+        and everything built on it are only touched here. True if there was work."""
+        scans = self.scans.poll()
+        for scan in scans:
+            self._perceive(scan)
+        if self.comms is not None:
+            self._exchange(now)
+        if self.log is not None:
+            self.log.map_maybe(now, self)
+        if not ready or now < self._next_plan_ns:
+            return bool(scans)
+        self._next_plan_ns = now + int(self.mission.planner.replan_period * NS_PER_S)
+        self._adopt(self._compute_plan(self._snapshot(now)))
+        return True
+
+    def _work(self) -> None:
+        """Real flights: perception and planning beside the control loop, so setpoints keep
+        streaming at the setpoint rate while a scan registers or a mixture fits."""
+        with threadpool_limits(limits=1):
+            while not self._stop.is_set():
+                if not self._think(self.clock.now_ns(), self.link.phase == Phase.READY):
+                    self._stop.wait(0.005)
+
     def finish(self) -> None:
-        """End the flight: land (or RTL, per the link's config) and stop commanding."""
+        """End the flight: land (or RTL, per the link's config) and stop thinking."""
         self.link.finish()
-        if self._worker is not None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop the perception and planning thread (background mode)."""
+        self._stop.set()
+        if self._worker is not None and self._worker is not threading.current_thread():
             self._worker.join(timeout=5.0)
 
     @property
@@ -317,30 +348,6 @@ class Agent:
         return _Snapshot(now, position, frontiers.copy(), directions.copy(),
                          crop_of(self.map, lo, hi), self._peer_viewpoints(),
                          self._peer_targets())
-
-    def _maybe_plan(self, now: int) -> None:
-        if self.background:
-            with self._lock:
-                done, self._done_plan = self._done_plan, None
-            if done is not None:
-                self._adopt(done)
-            busy = self._worker is not None and self._worker.is_alive()
-            if now >= self._next_plan_ns and not busy:
-                self._next_plan_ns = now + int(self.mission.planner.replan_period * NS_PER_S)
-                snap = self._snapshot(now)
-                self._worker = threading.Thread(target=self._plan_beside, args=(snap,),
-                                                name=f"uav{self.id}-planner", daemon=True)
-                self._worker.start()
-            return
-        if now >= self._next_plan_ns:
-            self._next_plan_ns = now + int(self.mission.planner.replan_period * NS_PER_S)
-            self._adopt(self._compute_plan(self._snapshot(now)))
-
-    def _plan_beside(self, snap: _Snapshot) -> None:
-        with threadpool_limits(limits=1):
-            plan = self._compute_plan(snap)
-        with self._lock:
-            self._done_plan = plan
 
     def _compute_plan(self, snap: _Snapshot) -> Plan:
         t0 = time.perf_counter()

@@ -68,6 +68,7 @@ def fly(args: argparse.Namespace) -> int:
             next_tick += period
             time.sleep(max(0.0, next_tick - time.monotonic()))
     finally:
+        agent.close()
         scans.close()
         transport.close()
         log.close()

@@ -58,10 +58,14 @@ class AgentLog:
 
     # ----------------------------------------------------------------- ticks
     def tick(self, now: int, agent: Agent) -> None:
+        """The vehicle's state, every control tick."""
         st = agent.link.state
         self.w.message(self.topic("state"), now, messages.state(
             st.position, st.velocity, math.radians(st.yaw_deg), st.mode, st.armed, st.landed,
             st.in_control))
+
+    def map_maybe(self, now: int, agent: Agent) -> None:
+        """A map snapshot when one is due (from the thread that owns the map)."""
         if now >= self._next_map_ns:
             self._next_map_ns = now + int(self.cfg.map_period * NS)
             self.map_snapshot(now, agent)
@@ -71,7 +75,7 @@ class AgentLog:
             sp.position, sp.velocity, math.radians(sp.yaw_deg), sp.limited))
 
     def scan(self, scan: Scan, res: OdometryResult) -> None:
-        t = scan.stamp_ns
+        t = self.clock.now_ns()  # the sensor stamps scans on its own clock
         if not self._mount_sent:
             self._mount_sent = True
             m = self.body_from_sensor
