@@ -1,1 +1,36 @@
-"""planners."""
+"""Target selection once per planning round: greedy, FroShe-like and FAME-like, each +-FP.
+
+    from fp_flight.planners import PlanningContext, PeerInfo, make_planner
+    planner = make_planner(mission.planner, mission.limits, seed=mission.seed + drone_id)
+    choice = planner.choose(PlanningContext(drone_id, position, velocity, vp_positions,
+                                            vp_yaws, gains, distances, priorities, peers,
+                                            current_target, excluded))
+    if choice is not None: fly to choice.target, yaw choice.yaw (rad)
+
+``separation_velocity`` is the inter-drone safety correction for velocity setpoints.
+"""
+
+from fp_flight.planners.atsp import solve_open_atsp
+from fp_flight.planners.context import Choice, PeerInfo, PlanningContext
+from fp_flight.planners.factory import Planner, make_planner
+from fp_flight.planners.fame import FamePlanner, FameWeights
+from fp_flight.planners.froshe import FroShePlanner
+from fp_flight.planners.greedy import GreedyPlanner, GreedyWeights, choose_target, greedy_scores
+from fp_flight.planners.separation import separation_velocity
+
+__all__ = [
+    "Choice",
+    "FamePlanner",
+    "FameWeights",
+    "FroShePlanner",
+    "GreedyPlanner",
+    "GreedyWeights",
+    "PeerInfo",
+    "Planner",
+    "PlanningContext",
+    "choose_target",
+    "greedy_scores",
+    "make_planner",
+    "separation_velocity",
+    "solve_open_atsp",
+]

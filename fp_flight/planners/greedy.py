@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fp_flight.planners.context import Choice, PlanningContext
+
 
 @dataclass(frozen=True)
 class GreedyWeights:
@@ -84,3 +86,31 @@ def choose_target(
         if scores[best] < scores[keep] + weights.switch_margin:
             return keep
     return best
+
+
+class GreedyPlanner:
+    """``greedy_scores`` + ``choose_target`` behind the planner interface (``choose``)."""
+
+    def __init__(self, fp: bool, weights: GreedyWeights = GreedyWeights(),
+                 same_radius: float = 0.5) -> None:
+        self.fp = fp
+        self.weights = weights
+        self.same_radius = same_radius
+
+    def choose(self, ctx: PlanningContext) -> Choice | None:
+        """Best single viewpoint by the greedy score, or None when there is no candidate."""
+        ctx = ctx.checked()
+        if ctx.n == 0:
+            return None
+        joint = ctx.joint() if self.fp else None
+        if self.fp and joint is None:
+            raise ValueError("greedy planner with FP needs ctx.priorities")
+        d = np.where(ctx.candidates(), ctx.distances, np.inf)
+        scores = greedy_scores(d, gains=ctx.gains, priorities=joint, weights=self.weights)
+        best = choose_target(scores, ctx.viewpoints_positions, ctx.current_target,
+                             self.weights, self.same_radius)
+        if best is None:
+            return None
+        return Choice(best, ctx.viewpoints_positions[best].copy(), float(ctx.viewpoint_yaws[best]),
+                      scores, f"greedy{'+fp' if self.fp else ''} score {scores[best]:.3f}",
+                      order=(best,))
