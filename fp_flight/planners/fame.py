@@ -22,10 +22,12 @@ when hovering) within ``collect_radius`` routed metres, or when only islands rem
 *explorer*. The role's own label then costs 0 in ``J_L``.
 
 Order. The ``top`` cheapest candidates are ordered by an open asymmetric TSP from the drone
-(OR-Tools): arc drone->j costs ``J_j``, arc i->j costs ``w_d * |xi_i - xi_j| / d_max +
-w_v * turn(i->j) + w_l * J_L_j + J_C_j`` (turn: heading change at i, arriving along the
-drone->i direction; euclidean between viewpoints: routed distances are
-only known from the drone). The target is the first stop. The current target gets a
+(OR-Tools): arc drone->j costs ``J_j`` (all terms), arc i->j between viewpoints costs the
+travel only, ``w_d * |xi_i - xi_j| / d_max + w_v * turn(i->j)`` (euclidean: routed distances
+are only known from the drone; turn: the heading change at i, arriving along the drone->i
+direction). A viewpoint's label and collaboration costs thus decide where the tour starts,
+and the rest of the tour is the cheapest way on through the others (as in FAME/FUEL, where
+the tour is a travel-time ATSP). The target is the first stop. The current target gets a
 ``switch_margin`` bonus on its arc from the drone (hysteresis).
 """
 
@@ -65,6 +67,15 @@ class FameWeights:
     tsp_time_limit_s: float = 0.05
 
 
+@dataclass(frozen=True)
+class FameCosts:
+    """Costs of the candidates of one round: ``total`` (n,) J, the role, ``d_max`` m."""
+
+    total: np.ndarray
+    role: Role
+    d_max: float
+
+
 def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Angles (rad) between rows of ``a`` and ``b`` (broadcast), 0 for zero vectors."""
     na, nb = np.linalg.norm(a, axis=-1), np.linalg.norm(b, axis=-1)
@@ -90,8 +101,8 @@ class FamePlanner:
         self.fp = fp
         self.w = weights or FameWeights()
 
-    def costs(self, ctx: PlanningContext, cand: np.ndarray) -> tuple[np.ndarray, dict]:
-        """(total J, terms) over the candidate indices ``cand`` of a checked context."""
+    def costs(self, ctx: PlanningContext, cand: np.ndarray) -> FameCosts:
+        """J over the candidate indices ``cand`` of a checked context, and the role."""
         w = self.w
         xi = ctx.viewpoints_positions[cand]
         d = ctx.distances[cand]
@@ -124,9 +135,7 @@ class FamePlanner:
                 nearest = np.minimum(nearest, np.linalg.norm(xi - p.position, axis=1))
             attract = w.kappa_a * np.clip((own - nearest) / w.area_scale, 0, 1)
         j_c = attract + w.kappa_r * rep
-        node = w.w_l * j_l + j_c  # what a candidate costs wherever it is reached from
-        total = w.w_d * j_d + w.w_v * j_v + node
-        return total, {"node": node, "d_max": d_max, "role": role}
+        return FameCosts(w.w_d * j_d + w.w_v * j_v + w.w_l * j_l + j_c, role, d_max)
 
     def choose(self, ctx: PlanningContext) -> Choice | None:
         """First stop of the ATSP over the ``top`` cheapest candidates, or None."""
@@ -136,7 +145,8 @@ class FamePlanner:
             raise ValueError("fame planner with FP needs ctx.priorities")
         if cand.size == 0:
             return None
-        total, terms = self.costs(ctx, cand)
+        costs = self.costs(ctx, cand)
+        total = costs.total
         scores = np.full(ctx.n, -np.inf)
         scores[cand] = -total
         top = np.argsort(total, kind="stable")[: self.w.top]
@@ -145,21 +155,19 @@ class FamePlanner:
             same = np.linalg.norm(ctx.viewpoints_positions[cand[top]] - ctx.current_target,
                                   axis=1) < self.w.same_radius
             first[same] -= self.w.switch_margin
-        cost = self.tsp_costs(ctx, cand[top], first - first.min(), terms)
+        cost = self.tsp_costs(ctx, cand[top], first - first.min(), costs.d_max)
         order = [int(cand[top[i - 1]]) for i in solve_open_atsp(cost, self.w.tsp_time_limit_s)]
         best = order[0]
-        reason = (f"fame{'+fp' if self.fp else ''} {terms['role']}: J {total[cand == best][0]:.3f}"
+        reason = (f"fame{'+fp' if self.fp else ''} {costs.role}: J {total[cand == best][0]:.3f}"
                   f", {len(order)} stops")
         return Choice(best, ctx.viewpoints_positions[best].copy(),
-                      float(ctx.viewpoint_yaws[best]), scores, reason, terms["role"],
+                      float(ctx.viewpoint_yaws[best]), scores, reason, costs.role,
                       tuple(order))
 
     def tsp_costs(self, ctx: PlanningContext, idx: np.ndarray, first: np.ndarray,
-                  terms: dict) -> np.ndarray:
+                  d_max: float) -> np.ndarray:
         """(M+1, M+1) non-negative ATSP costs: node 0 the drone, nodes 1..M viewpoints ``idx``."""
         w = self.w
-        cand = np.flatnonzero(ctx.candidates())
-        node = terms["node"][np.searchsorted(cand, idx)]
         xi = ctx.viewpoints_positions[idx]
         m = len(idx)
         step = xi[None, :, :] - xi[:, None, :]  # step[i, j] = xi_j - xi_i
@@ -167,7 +175,6 @@ class FamePlanner:
         turn = _angle(arrive[:, None, :], step) / np.pi
         cost = np.zeros((m + 1, m + 1))
         cost[0, 1:] = first
-        cost[1:, 1:] = (w.w_d * np.linalg.norm(step, axis=2) / terms["d_max"] + w.w_v * turn
-                        + (node - node.min())[None, :])
+        cost[1:, 1:] = w.w_d * np.linalg.norm(step, axis=2) / d_max + w.w_v * turn
         np.fill_diagonal(cost, 0.0)
         return cost
