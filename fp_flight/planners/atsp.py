@@ -1,49 +1,53 @@
-"""Open asymmetric TSP from a fixed start, solved with OR-Tools' routing solver."""
+"""Open asymmetric TSP from a fixed start, solved exactly with OR-Tools CP-SAT.
+
+The tour is a Hamiltonian circuit (``AddCircuit``) over node 0 (the drone) and the M stops
+with every arc back to node 0 free, so the circuit's cost is that of the open path. CP-SAT
+proves optimality on the handful of stops a planning round orders (~3 ms for M = 6, ~6 ms
+for M = 10, one worker); routing's guided local search needed its whole time limit (50 ms)
+and still missed the optimum on 1 of 40 random 7-node cases.
+"""
 
 from __future__ import annotations
 
 import numpy as np
-from ortools.constraint_solver import pywrapcp, routing_enums_pb2
+from ortools.sat.python import cp_model
 
-COST_SCALE = 1000.0  # OR-Tools wants integer arc costs: cost units -> milli-units
+COST_SCALE = 1000.0  # CP-SAT wants integer arc costs: cost units -> milli-units
+COST_CAP = 1e6  # NaN / inf / huge costs are clipped to this (before scaling)
 
 
-def solve_open_atsp(cost: np.ndarray, time_limit_s: float = 0.05) -> list[int]:
+def solve_open_atsp(cost: np.ndarray, time_limit_s: float = 0.5) -> list[int]:
     """Visiting order of nodes 1..M starting at node 0, minimising the summed ``cost[i, j]``.
 
-    ``cost`` is (M+1, M+1), non-negative, asymmetric allowed; the path is open (it does not
-    return to node 0). Returns the M node indices (1-based, node 0 omitted) in visiting order.
-    Guided local search within ``time_limit_s`` (exact on the handful of nodes used here).
+    ``cost`` is (M+1, M+1), asymmetric allowed (negative values count as 0, NaN/inf as
+    ``COST_CAP``); the path is open (it does not return to node 0). Returns the M node
+    indices (1-based) in visiting order: the optimum, or the best found in ``time_limit_s``
+    (cheapest-first from node 0 if none was found).
     """
     n = len(cost)
     if n <= 1:
         return []
     if n == 2:
         return [1]
-    c = np.rint(np.clip(np.nan_to_num(cost, nan=1e6, posinf=1e6), 0, 1e6) * COST_SCALE)
-    c = c.astype(np.int64)
+    c = np.rint(np.clip(np.nan_to_num(cost, nan=COST_CAP, posinf=COST_CAP), 0, COST_CAP)
+                * COST_SCALE).astype(np.int64)
     c[:, 0] = 0  # open path: ending anywhere is free
-    manager = pywrapcp.RoutingIndexManager(n, 1, 0)
-    routing = pywrapcp.RoutingModel(manager)
-    table = c.tolist()
-
-    def arc(i: int, j: int) -> int:
-        return table[manager.IndexToNode(i)][manager.IndexToNode(j)]
-
-    routing.SetArcCostEvaluatorOfAllVehicles(routing.RegisterTransitCallback(arc))
-    params = pywrapcp.DefaultRoutingSearchParameters()
-    params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
-    params.local_search_metaheuristic = (
-        routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH)
-    params.time_limit.FromMilliseconds(max(1, int(time_limit_s * 1000)))
-    solution = routing.SolveWithParameters(params)
-    if solution is None:  # cannot happen on a complete graph; fall back to cheapest-first
+    model = cp_model.CpModel()
+    arcs = {(i, j): model.new_bool_var(f"{i}->{j}")
+            for i in range(n) for j in range(n) if i != j}
+    model.add_circuit([(i, j, lit) for (i, j), lit in arcs.items()])
+    model.minimize(sum(int(c[i, j]) * lit for (i, j), lit in arcs.items()))
+    solver = cp_model.CpSolver()
+    solver.parameters.num_workers = 1
+    solver.parameters.random_seed = 0
+    solver.parameters.max_time_in_seconds = time_limit_s
+    if solver.solve(model) not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
         return [int(i) for i in np.argsort(c[0, 1:], kind="stable") + 1]
-    order, index = [], routing.Start(0)
-    index = solution.Value(routing.NextVar(index))
-    while not routing.IsEnd(index):
-        order.append(manager.IndexToNode(index))
-        index = solution.Value(routing.NextVar(index))
+    nxt = {i: j for (i, j), lit in arcs.items() if solver.boolean_value(lit)}
+    order, node = [], nxt[0]
+    while node != 0:
+        order.append(node)
+        node = nxt[node]
     return order
 
 

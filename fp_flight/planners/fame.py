@@ -22,13 +22,13 @@ when hovering) within ``collect_radius`` routed metres, or when only islands rem
 *explorer*. The role's own label then costs 0 in ``J_L``.
 
 Order. The ``top`` cheapest candidates are ordered by an open asymmetric TSP from the drone
-(OR-Tools): arc drone->j costs ``J_j`` (all terms), arc i->j between viewpoints costs the
-travel only, ``w_d * |xi_i - xi_j| / d_max + w_v * turn(i->j)`` (euclidean: routed distances
-are only known from the drone; turn: the heading change at i, arriving along the drone->i
-direction). A viewpoint's label and collaboration costs thus decide where the tour starts,
-and the rest of the tour is the cheapest way on through the others (as in FAME/FUEL, where
-the tour is a travel-time ATSP). The target is the first stop. The current target gets a
-``switch_margin`` bonus on its arc from the drone (hysteresis).
+(OR-Tools CP-SAT, exact): arc drone->j costs ``J_j`` (all terms); arc i->j between viewpoints
+costs the travel only, ``w_d * |xi_i - xi_j| / d_max + w_v * turn(i->j)`` (euclidean:
+routed distances are only known from the drone; turn: the heading change at i, arriving
+along the drone->i direction). A viewpoint's label and collaboration costs thus decide where
+the tour starts, and the rest of the tour is the cheapest way on through the others (as in
+FAME/FUEL, where the tour is a travel-time ATSP). The target is the first stop. The current
+target gets a ``switch_margin`` bonus on its arc from the drone (hysteresis).
 """
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ class FameWeights:
     top: int = 6
     switch_margin: float = 0.1
     same_radius: float = 0.5
-    tsp_time_limit_s: float = 0.05
+    tsp_time_limit_s: float = 0.5
 
 
 @dataclass(frozen=True)
