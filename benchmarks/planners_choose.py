@@ -43,6 +43,7 @@ def main() -> None:
     args = ap.parse_args()
     rng = np.random.default_rng(0)
     prioritizer = FrontierPrioritizer()
+    limit = threadpool_limits(limits=1)  # as in the agent's planning thread (entered once)
     print(f"{'N':>5} {'planner':>10} {'median ms':>10}")
     for n in args.n:
         ctx = round_of(n, rng, prioritizer)
@@ -52,11 +53,11 @@ def main() -> None:
                 times = []
                 for _ in range(args.repeats):
                     t0 = time.perf_counter()
-                    with threadpool_limits(limits=1):  # as in the agent's planning thread
-                        planner.choose(ctx)
+                    planner.choose(ctx)
                     times.append((time.perf_counter() - t0) * 1e3)
                 name = kind + ("+fp" if fp else "")
                 print(f"{n:>5} {name:>10} {statistics.median(times):>10.2f}")
+    limit.restore_original_limits()
 
 
 if __name__ == "__main__":
