@@ -11,7 +11,7 @@
 """
 
 from fp_flight.planners.atsp import solve_open_atsp
-from fp_flight.planners.context import Choice, PeerInfo, PlanningContext
+from fp_flight.planners.context import Choice, PeerInfo, PlanningContext, near_any
 from fp_flight.planners.factory import Planner, make_planner
 from fp_flight.planners.fame import FamePlanner, FameWeights
 from fp_flight.planners.froshe import FroShePlanner
@@ -31,6 +31,7 @@ __all__ = [
     "choose_target",
     "greedy_scores",
     "make_planner",
+    "near_any",
     "separation_velocity",
     "solve_open_atsp",
 ]

@@ -127,3 +127,14 @@ def keep_current(scores: np.ndarray, positions: np.ndarray, current: np.ndarray 
         return best
     keep = int(np.flatnonzero(near)[np.argmax(scores[near])])
     return keep if scores[best] < scores[keep] + switch_margin else best
+
+
+def near_any(positions: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
+    """(N,) bool: viewpoint ``positions`` (N, 3) within ``radius`` m of any of ``points``
+    (K, 3) — e.g. visited spots or peers' targets, to build ``PlanningContext.excluded``."""
+    pos = np.asarray(positions, dtype=float).reshape(-1, 3)
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if len(pos) == 0 or len(pts) == 0:
+        return np.zeros(len(pos), bool)
+    return np.linalg.norm(pos[:, None, :] - pts[None], axis=2).min(axis=1) < radius

@@ -100,3 +100,31 @@ def test_fp_planner_needs_priorities(kind, ctx):
     with pytest.raises(ValueError, match="priorities"):
         planner(kind, True).choose(no_fp)
     assert planner(kind, False).choose(no_fp).index == 0
+
+
+@pytest.mark.parametrize("clustering", ["dpgmm", "kmeans"])
+@pytest.mark.parametrize("kind", ["greedy", "froshe", "fame"])
+def test_takes_real_priorities_of_either_clustering(kind, clustering, ctx, make_row):
+    """Priorities straight from FrontierPrioritizer (DP-GMM or the K-means ablation)."""
+    from fp_flight.fp import FrontierPrioritizer
+
+    pos = np.vstack([make_row(4, -2, n=6), make_row(-12, 5, n=6), make_row(3, 14, n=6)])
+    gains = np.r_[np.full(6, 20.0), np.full(6, 80.0), np.full(6, 10.0)]
+    own = np.array([0.0, 0, 1.2])
+    pr = FrontierPrioritizer(clustering=clustering, max_components=3, seed=0).prioritize(
+        pos, gains, own)
+    c = ctx(pos, gains)
+    c = PlanningContext(0, own, c.velocity, pos, c.viewpoint_yaws, gains, c.distances, pr)
+    choice = planner(kind, True).choose(c)
+    assert choice is not None and 0 <= choice.index < 18
+    assert np.isfinite(choice.scores).all()
+
+
+def test_near_any_builds_the_exclusion_mask():
+    from fp_flight.planners import near_any
+
+    pos = np.array([[0.0, 0, 1], [3.0, 0, 1], [10.0, 0, 1]])
+    np.testing.assert_array_equal(near_any(pos, [[2.5, 0, 1], [np.nan, 0, 0]], 1.0),
+                                  [False, True, False])
+    assert not near_any(pos, np.zeros((0, 3)), 1.0).any()
+    assert near_any(np.zeros((0, 3)), pos, 1.0).shape == (0,)
