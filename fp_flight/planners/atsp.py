@@ -10,7 +10,6 @@ and still missed the optimum on 1 of 40 random 7-node cases.
 from __future__ import annotations
 
 import numpy as np
-from ortools.sat.python import cp_model
 
 COST_SCALE = 1000.0  # CP-SAT wants integer arc costs: cost units -> milli-units
 COST_CAP = 1e6  # NaN / inf / huge costs are clipped to this (before scaling)
@@ -29,6 +28,8 @@ def solve_open_atsp(cost: np.ndarray, time_limit_s: float = 0.5) -> list[int]:
         return []
     if n == 2:
         return [1]
+    from ortools.sat.python import cp_model  # ~0.4 s to import: only FAME pays it, once
+
     c = np.rint(np.clip(np.nan_to_num(cost, nan=COST_CAP, posinf=COST_CAP), 0, COST_CAP)
                 * COST_SCALE).astype(np.int64)
     c[:, 0] = 0  # open path: ending anywhere is free

@@ -7,11 +7,12 @@ towards +y), gains bits, distances routed metres from the drone (``inf`` = unrea
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from fp_flight.fp import Priorities
+if TYPE_CHECKING:  # only a type here; importing fp_flight.fp costs ~1 s (scikit-learn)
+    from fp_flight.fp import Priorities
 
 Role = Literal["explorer", "collector"]
 
