@@ -29,7 +29,7 @@ from emulator.world import GroundTruth, World, WorldError, make_world
 from fp_flight.agent import Agent, pose_matrix
 from fp_flight.comms import comms_for_mission
 from fp_flight.logging import LogWriter, mission_message, run_metadata, topics, yaw_quat
-from fp_flight.mission import Mission, load_mission
+from fp_flight.mission import Mission, StartPose, load_mission
 from fp_flight.perception.scan import Scan
 from fp_flight.perception.scan_source import QueueScanSource
 from fp_flight.vehicle import LinkConfig, PipeTransport, VehicleLink
@@ -70,6 +70,19 @@ def build_world(mission: Mission) -> World:
         kind=w.kind, density=w.density, size=w.size, seed=w.seed + mission.seed,
         branches=w.branches, mesh=w.mesh, bounds=w.bounds(),
     )
+
+
+def with_clear_starts(mission: Mission, world: World) -> Mission:
+    """The mission with explicit start poses: the given ones, or the default line moved
+    clear of the world's obstacles (a seeded forest may stand a trunk on the default)."""
+    if mission.team.starts is not None:
+        return mission
+    t = mission.team
+    xyz = world.clear_starts(t.count, spacing=t.spacing, near=(1.0, 1.0),
+                             radius=t.drone_radius + mission.limits.safety_margin)
+    starts = [StartPose(x=float(x), y=float(y), z=float(z), yaw=float(np.degrees(yaw)))
+              for x, y, z, yaw in xyz]
+    return mission.model_copy(update={"team": t.model_copy(update={"starts": starts})})
 
 
 def _battery_params(mission: Mission) -> dict[str, float]:
@@ -150,10 +163,10 @@ class Lockstep:
     def __init__(self, mission: Mission, out_dir: Path, progress: bool = False,
                  mission_text: str = "") -> None:
         out_dir.mkdir(parents=True, exist_ok=True)
-        self.mission = mission
+        self.world = build_world(mission)
+        self.mission = mission = with_clear_starts(mission, self.world)
         self.out_dir = out_dir
         self.log_path = out_dir / f"{mission.name}.mcap"
-        self.world = build_world(mission)
         self.truth = self.world.ground_truth(mission.map.voxel)
         self.clock = SimClock()
         self.log = LogWriter(self.log_path,
@@ -354,5 +367,6 @@ def run_cli(args) -> int:
     return 0 if summary.success else 1
 
 
-__all__ = ["Lockstep", "MissionSummary", "build_world", "print_summary", "run_cli", "run_mission"]
+__all__ = ["Lockstep", "MissionSummary", "build_world", "print_summary", "run_cli", "run_mission",
+           "with_clear_starts"]
 

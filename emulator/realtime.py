@@ -46,7 +46,14 @@ import tomli_w
 from emulator.autopilot.server import ServeOptions, Server
 from emulator.autopilot.vehicle import Vehicle
 from emulator.lidar_service import LidarService, StartPose, WorldSetup, mesh_bounds
-from emulator.missions import NS, MissionSummary, _battery_params, _Progress, build_world
+from emulator.missions import (
+    NS,
+    MissionSummary,
+    _battery_params,
+    _Progress,
+    build_world,
+    with_clear_starts,
+)
 from emulator.observed_volume import ObservedVolume, team_coverage
 from emulator.sensors import LidarConfig
 from fp_flight.logging import LogReader, LogWriter, mission_message, run_metadata, topics, yaw_quat
@@ -316,6 +323,7 @@ def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> Miss
     """Run ``mission`` in real time (module doc); writes ``<name>-truth.mcap``, the
     agents' logs and ``<name>.summary.json`` in ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
+    mission = with_clear_starts(mission, build_world(mission))
     n, flavor = mission.team.count, mission.team.flavor
     px4 = flavor == "px4"
     setup = world_setup(mission, _free_base(n, 1, socket.SOCK_DGRAM))

@@ -10,9 +10,10 @@ streaming at the setpoint rate while a scan registers or a mixture fits. The map
 is built on it belong to that one thread.
 
 Frames: world ENU (metres) throughout; the vehicle link converts to the autopilot's NED.
-The plan lives in the map's frame (the odometry estimate); setpoints are shifted by the
-difference between the autopilot's position and the odometry estimate before they are
-limited, so the autopilot flies the map's path even when the two estimates drift apart.
+Plans and setpoints are in the map's frame (the LiDAR odometry); the autopilot's local
+frame is assumed to agree with it, as it does when the odometry feeds the autopilot's
+estimator (external vision on PX4 / ArduPilot). The emulated autopilot reports ground
+truth instead, so the odometry's drift (under 1 % of distance) shows as a path offset.
 """
 
 from __future__ import annotations
@@ -458,11 +459,6 @@ class Agent:
             sp = self._trajectory.sample(now)
         else:
             sp = Setpoint(now, self.position, np.zeros(3), self.status.yaw_deg)
-        # fly the map's path in the autopilot's frame (see the module docstring)
-        offset = np.asarray(self.link.state.position, dtype=float) - self.position
-        if not np.all(np.isfinite(offset)) or np.linalg.norm(offset) > 5.0:
-            offset = np.zeros(3)
-        sp = Setpoint(sp.t_ns, sp.position + offset, sp.velocity, sp.yaw_deg)
         previous = self.limiter.last
         out = self.limiter.apply(sp)
         v = np.asarray(out.velocity, dtype=float)
