@@ -53,7 +53,13 @@ from fp_flight.mission import Mission
 from fp_flight.perception import FrontierTracker, LidarOdometry, OdometryConfig, VoxelMap
 from fp_flight.perception.scan import Scan
 from fp_flight.perception.scan_source import ScanSource
-from fp_flight.planners.greedy import GreedyWeights, choose_target, greedy_scores
+from fp_flight.planners import (
+    PeerInfo,
+    PlanningContext,
+    make_planner,
+    near_any,
+    separation_velocity,
+)
 from fp_flight.vehicle import Phase, VehicleLink
 
 __all__ = ["Agent", "AgentStatus", "Plan", "mount_transform", "pose_matrix"]
@@ -70,6 +76,9 @@ SAME_TARGET_RADIUS = 0.3
 PEER_TARGET_RADIUS = 2.0
 """Viewpoints within this distance (m) of a live peer's target are left to that peer."""
 COMMS_LOG_PERIOD_NS = NS_PER_S
+SEPARATION_LEAD_S = 0.5
+"""A separation correction (m/s) also moves the position setpoint this far ahead (s), so
+the autopilot's position loop does not pull the drone back towards the peer."""
 
 
 def pose_matrix(position: np.ndarray, yaw_deg: float, pitch_deg: float = 0.0) -> np.ndarray:
@@ -120,6 +129,8 @@ class _Snapshot:
     frontiers: np.ndarray
     directions: np.ndarray
     crop: DenseCrop
+    velocity: np.ndarray
+    peers: list[PeerInfo]
     peer_viewpoints: list[ViewpointSet]
     peer_targets: np.ndarray
 
@@ -188,7 +199,7 @@ class Agent:
         self.prioritizer = FrontierPrioritizer(
             clustering=p.clustering, max_components=p.max_components, seed=mission.seed + drone_id
         )
-        self.weights = GreedyWeights(p.lambda_fp, p.lambda_m, p.lambda_d)
+        self.planner = make_planner(p, mission.limits, seed=mission.seed + drone_id)
         self.limiter = SetpointLimiter(
             mission.limits, Geofence.from_bounds(lo, hi, mission.limits.geofence_margin)
         )
@@ -211,6 +222,7 @@ class Agent:
         self._worker: threading.Thread | None = None
         self._stop = threading.Event()
         self.comms: TeamComms | None = None
+        self._peer_positions = np.zeros((0, 3))
         self._next_comms_log = 0
 
     def attach_comms(self, comms: TeamComms) -> None:
@@ -322,6 +334,8 @@ class Agent:
         for m in comms.poll():
             if m.kind in (PeerKind.LOST, PeerKind.BACK, PeerKind.JOINED) and self.log:
                 self.log.event(now, "info", f"peer uav{m.sender}: {m.kind.name.lower()}")
+        self._peer_positions = np.array(
+            [p.position for p in self._peers() if p.alive], dtype=float).reshape(-1, 3)
         if self.log is not None and now >= self._next_comms_log:
             self._next_comms_log = now + COMMS_LOG_PERIOD_NS
             self.log.comms(now, comms.log_records())
@@ -331,6 +345,13 @@ class Agent:
             return []
         return [p.viewpoints for p in self.comms.peers.values()
                 if p.alive and p.viewpoints is not None and len(p.viewpoints)]
+
+    def _peers(self) -> list[PeerInfo]:
+        if self.comms is None:
+            return []
+        return [PeerInfo(p.id, p.status.position, p.status.velocity,
+                         p.target.position if p.target is not None else None, p.alive)
+                for p in self.comms.peers.values() if p.status is not None]
 
     def _peer_targets(self) -> np.ndarray:
         if self.comms is None:
@@ -347,8 +368,9 @@ class Agent:
         margin = self.clearance + 2 * self.map.voxel
         lo, hi = np.minimum(lo, position - margin), np.maximum(hi, position + margin)
         return _Snapshot(now, position, frontiers.copy(), directions.copy(),
-                         crop_of(self.map, lo, hi), self._peer_viewpoints(),
-                         self._peer_targets())
+                         crop_of(self.map, lo, hi),
+                         np.asarray(self.link.state.velocity, dtype=float).copy(),
+                         self._peers(), self._peer_viewpoints(), self._peer_targets())
 
     def _compute_plan(self, snap: _Snapshot) -> Plan:
         t0 = time.perf_counter()
@@ -370,22 +392,17 @@ class Agent:
         priorities = None
         if mp.fp:
             priorities = self.prioritizer.prioritize(vps.positions, g.gains, snap.position)
-            scores = greedy_scores(g.distances, priorities=priorities.joint, weights=self.weights)
-        else:
-            scores = greedy_scores(g.distances, gains=g.gains, weights=self.weights)
-        scores = np.where(g.gains > 0, scores, -np.inf)
-        for taken, radius in ((self.visited, VISITED_RADIUS),
-                              (snap.peer_targets, PEER_TARGET_RADIUS)):
-            if len(taken):
-                near = np.linalg.norm(vps.positions[:, None, :] - taken[None], axis=2)
-                scores[near.min(axis=1) < radius] = -np.inf
+        excluded = (near_any(vps.positions, self.visited, VISITED_RADIUS)
+                    | near_any(vps.positions, snap.peer_targets, PEER_TARGET_RADIUS))
         current = self._plan.target if self._plan is not None else None
-        best = choose_target(scores, vps.positions, current, self.weights)
-        target = path = None
+        choice = self.planner.choose(PlanningContext(
+            self.id, snap.position, snap.velocity, vps.positions, vps.yaws, g.gains,
+            g.distances, priorities, snap.peers, current, excluded))
+        scores = choice.scores if choice is not None else np.full(n, -np.inf)
+        best = target = path = None
         yaw = 0.0
-        if best is not None:
-            target = vps.positions[best]
-            yaw = math.degrees(float(vps.yaws[best]))
+        if choice is not None:
+            best, target, yaw = choice.index, choice.target, math.degrees(choice.yaw)
             path = path_on_field(g.field, snap.crop, snap.position, target, self.clearance,
                                  allow_unknown=lim.fly_unknown)
         return Plan(snap.stamp_ns, snap.position, snap.frontiers, vps, g.gains, g.distances,
@@ -459,6 +476,13 @@ class Agent:
             sp = self._trajectory.sample(now)
         else:
             sp = Setpoint(now, self.position, np.zeros(3), self.status.yaw_deg)
+        near = self._peer_positions  # replaced whole by the exchange, never mutated
+        if len(near):  # keep limits.min_separation from peers: push the setpoint away
+            dv = separation_velocity(self.position, sp.velocity, near,
+                                     self.mission.limits.min_separation)
+            if np.any(dv):
+                sp = Setpoint(sp.t_ns, sp.position + dv * SEPARATION_LEAD_S,
+                              sp.velocity + dv, sp.yaw_deg)
         previous = self.limiter.last
         out = self.limiter.apply(sp)
         v = np.asarray(out.velocity, dtype=float)
