@@ -205,3 +205,12 @@ def test_three_drones_share_maps_over_a_limited_radio(tmp_path):
     merged = [sum(r["bytes_rx"] for r in d.agent.comms.log_records()) for d in run.drones]
     assert all(b > 0 for b in merged)  # every drone received its peers' deltas and status
     assert len(run.drones[0].agent.map.sources) > 1  # and merged peers' map layers
+
+
+@pytest.mark.parametrize("kind", ["froshe", "fame"])
+def test_froshe_and_fame_planners_fly_the_ci_mission(tmp_path, kind):
+    mission = load_mission(CI_MISSION, [f"name={kind}", f"planner.kind={kind}",
+                                        "success.time_limit=150"])
+    summary = run_mission(mission, tmp_path, progress=False)
+    assert summary.success, summary.reason
+    assert summary.collisions == 0
