@@ -61,6 +61,22 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--realtime", action="store_true",
                      help="separate agent processes over real sockets, in real time")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    bench = sub.add_parser("bench", help="run the paper's experiment grid (Table I, Fig. 6)")
+    bench.add_argument("action", choices=["table1"])
+    bench.add_argument("--densities", nargs="+", default=["sparse", "mid", "dense", "multi"])
+    bench.add_argument("--teams", nargs="+", type=int, default=[1, 3, 4, 6, 8, 10])
+    bench.add_argument("--planners", nargs="+", default=["fame", "froshe"])
+    bench.add_argument("--fp", choices=["both", "on", "off"], default="both")
+    bench.add_argument("--ranges", nargs="+", type=float, default=None,
+                       help="radio ranges in m (Fig. 6; default unlimited)")
+    bench.add_argument("--seeds", type=int, default=5, help="seeds 0..N-1 per cell")
+    bench.add_argument("--jobs", type=int, default=None, help="processes (default: cores)")
+    bench.add_argument("--out", default="logs/bench")
+    bench.add_argument("--set", dest="overrides", action="append", default=[],
+                       metavar="KEY=VALUE", nargs="+")
+    bench.add_argument("--time-limit", type=float, default=None, help="sim s per run")
+    bench.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
 
@@ -71,6 +87,10 @@ def main(argv: list[str] | None = None) -> int:
             from emulator.serve_cli import serve_cli
 
             return serve_cli(args)
+        if args.command == "bench":
+            from emulator.bench import bench_cli
+
+            return bench_cli(args)
         from emulator.missions import run_cli
 
         return run_cli(args)
