@@ -184,6 +184,7 @@ class Lockstep:
         self.t_target: float | None = None
         self.reason = "time limit"
         self.linked = [True] * len(self.drones)
+        self.active = list(self.drones)
         self._bar = _Progress(mission, progress)
         self._wall0 = time.perf_counter()
 
@@ -200,30 +201,40 @@ class Lockstep:
             d.agent.attach_comms(comms)
         return relay
 
+    def kill(self, i: int) -> None:
+        """Drone ``i`` drops out (power loss): its vehicle, LiDAR, agent and radio stop; the
+        rest of the team must notice and cover its area. Its map counts no more."""
+        d = self.drones[i]
+        if d in self.active:
+            self.active.remove(d)
+            if d.agent.comms is not None:
+                d.agent.comms.close()
+            self.log.text(self.clock.now_ns(), "warning", "harness", f"uav{i} killed", drone=i)
+
     def step(self) -> str | None:
         """One control tick of the whole fleet; the reason the mission ended, or None."""
         if self.clock.now_ns() >= self.limit_ns:
             return "time limit"
         self.clock.advance(self.dt_ns)
         now = self.clock.now_ns()
-        for d, linked in zip(self.drones, self.linked, strict=True):
+        for d in self.active:
             d.vehicle.step(self.dt_ns / NS)
-            if linked:
+            if self.linked[d.id]:
                 d.pump()
         if now >= self._next_scan:
             self._next_scan += self.scan_ns
-            for d in self.drones:
+            for d in self.active:
                 d.scans.push(d.scan(now))
-        for d, linked in zip(self.drones, self.linked, strict=True):
+        for d in self.active:
             d.agent.step()
-            if linked:
+            if self.linked[d.id]:
                 d.pump()
         if self.relay is not None:
-            self.relay.step(now, {d.id: d.vehicle.truth.position_enu for d in self.drones})
+            self.relay.step(now, {d.id: d.vehicle.truth.position_enu for d in self.active})
         if now < self._next_truth:
             return None
         self._next_truth += NS
-        self.coverage = _log_truth(self.log, now, self.drones, self.truth)
+        self.coverage = _log_truth(self.log, now, self.active, self.truth)
         self.curve.append((now / NS, self.coverage))
         self._bar.update(now, self.coverage)
         if self.coverage >= self.mission.success.coverage:
@@ -231,7 +242,9 @@ class Lockstep:
             return "coverage reached"
         if any(d.vehicle.truth.crashed for d in self.drones):
             return "collision"
-        if all(d.agent.status.exploring_done for d in self.drones):
+        if not self.active:
+            return "no drone left"
+        if all(d.agent.status.exploring_done for d in self.active):
             return "nothing reachable left to explore"
         return None
 

@@ -214,3 +214,16 @@ def test_froshe_and_fame_planners_fly_the_ci_mission(tmp_path, kind):
     summary = run_mission(mission, tmp_path, progress=False)
     assert summary.success, summary.reason
     assert summary.collisions == 0
+
+
+def test_a_drone_killed_mid_run_and_the_rest_still_finish(tmp_path):
+    run = Lockstep(load_mission(CI_MISSION, ["name=killed", "team.count=3",
+                                             "success.time_limit=150"]), tmp_path)
+    while run.clock.now_ns() < 10e9:
+        assert run.step() is None
+    run.kill(1)
+    summary = run.run()
+    assert summary.success, summary.reason
+    assert summary.collisions == 0
+    assert 1 in run.drones[0].agent.comms.lost_peers()
+    assert 1 in run.drones[2].agent.comms.lost_peers()
