@@ -198,9 +198,17 @@ def test_three_drones_share_maps_over_a_limited_radio(tmp_path):
     forged = seal(b"not-the-team-key", MsgType.STATUS, 1, 1, 0, b"\x00" * 32)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.sendto(forged, victim.address)
-    summary = run.run()
+    closest = np.inf
+    while (reason := run.step()) is None:
+        p = np.array([d.vehicle.truth.position_enu for d in run.drones])
+        if np.all(p[:, 2] > 0.5):  # all airborne
+            gaps = np.linalg.norm(p[:, None] - p[None], axis=2)[np.triu_indices(3, 1)]
+            closest = min(closest, float(gaps.min()))
+    run.reason = reason
+    summary = run.close()
     assert summary.success, summary.reason
     assert summary.collisions == 0
+    assert closest >= run.mission.limits.min_separation * 0.9  # kept, within tracking error
     assert victim.dropped()["bad_hmac"] >= 1
     merged = [sum(r["bytes_rx"] for r in d.agent.comms.log_records()) for d in run.drones]
     assert all(b > 0 for b in merged)  # every drone received its peers' deltas and status
