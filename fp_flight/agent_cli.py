@@ -16,11 +16,22 @@ from pathlib import Path
 
 from fp_flight.agent import Agent
 from fp_flight.clock import MonotonicClock
+from fp_flight.comms import comms_for_mission
 from fp_flight.errors import BadInput
 from fp_flight.logging import LogWriter
 from fp_flight.mission import load_mission
 from fp_flight.perception.scan_source import open_scan_source
 from fp_flight.vehicle import LinkConfig, VehicleLink, open_transport
+
+COMMS_PORT_BASE = 7600
+"""Drone I listens for its peers on UDP 7600+I unless ``--listen`` says otherwise."""
+
+
+def _hostport(text: str, flag: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise BadInput(f"{flag} {text!r}: expected host:port, e.g. 192.168.1.12:7601")
+    return (host or "0.0.0.0", int(port))
 
 
 def fly(args: argparse.Namespace) -> int:
@@ -28,6 +39,8 @@ def fly(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission, args.overrides)
     if not 0 <= args.id < mission.team.count:
         raise BadInput(f"--id {args.id}: the mission has drones 0..{mission.team.count - 1}")
+    listen = _hostport(args.listen or f"0.0.0.0:{COMMS_PORT_BASE + args.id}", "--listen")
+    peers = [_hostport(p, "--peers") for p in args.peers]
     start = mission.team.start_poses()[args.id]
     clock = MonotonicClock()
     transport = open_transport(args.connect)
@@ -43,6 +56,12 @@ def fly(args: argparse.Namespace) -> int:
         takeoff_altitude=mission.team.takeoff_altitude,
         speed_limits=(lim.v_max, lim.a_max, lim.vz_max)))
     agent = Agent(mission, args.id, link, scans, clock, log, background=True)
+    if args.peers:
+        try:
+            comms = comms_for_mission(mission, args.id, listen, peers, clock, agent.map)
+        except OSError as err:
+            raise BadInput(f"--listen {listen[0]}:{listen[1]}: {err.strerror}") from None
+        agent.attach_comms(comms)
 
     stop = {"now": False}
 

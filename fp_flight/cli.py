@@ -23,8 +23,11 @@ def _parser() -> argparse.ArgumentParser:
     fly.add_argument("--lidar", required=True, help="scan source, e.g. udp://0.0.0.0:7400")
     fly.add_argument("--id", type=int, required=True, help="drone index in the team (0-based)")
     fly.add_argument("--mission", required=True, help="mission file (TOML)")
-    fly.add_argument("--peers", nargs="*", default=[], help="peer agents, host:port")
-    fly.add_argument("--listen", default=None, help="local comms address, host:port")
+    fly.add_argument("--peers", nargs="*", default=[],
+                     help="peer agents' comms addresses, host:port (UDP, HMAC with the "
+                          "mission's radio.team_key)")
+    fly.add_argument("--listen", default=None,
+                     help="our comms address, host:port (default 0.0.0.0:7600+ID)")
     fly.add_argument("--out", default="logs", help="folder for the MCAP log")
     fly.add_argument("--set", dest="overrides", action="append", default=[],
                      metavar="KEY=VALUE", help="override a mission field")

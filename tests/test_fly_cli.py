@@ -102,6 +102,8 @@ def test_fly_takes_off_in_offboard_and_lands_on_sigterm(tmp_path: Path) -> None:
 @pytest.mark.parametrize("args, names", [
     (["--connect", "bogus://nowhere", "--lidar", "udp://127.0.0.1:0"], "bogus://nowhere"),
     (["--connect", "udpin://127.0.0.1:0", "--lidar", "ftp://x"], "ftp://x"),
+    (["--connect", "udpin://127.0.0.1:0", "--lidar", "udp://127.0.0.1:0",
+      "--peers", "127.0.0.1:notaport"], "127.0.0.1:notaport"),
 ])
 def test_fly_bad_urls_exit_2_with_one_line(tmp_path: Path, args: list[str], names: str) -> None:
     mission = tmp_path / "m.toml"
