@@ -405,6 +405,9 @@ class Agent:
             best, target, yaw = choice.index, choice.target, math.degrees(choice.yaw)
             path = path_on_field(g.field, snap.crop, snap.position, target, self.clearance,
                                  allow_unknown=lim.fly_unknown)
+            if path is not None:  # the search may dip out of the flight band: stay in it
+                z_lo, z_hi = lim.altitude
+                path[1:, 2] = np.clip(path[1:, 2], z_lo, z_hi)
         return Plan(snap.stamp_ns, snap.position, snap.frontiers, vps, g.gains, g.distances,
                     scores, priorities, best, target, yaw, path,
                     (time.perf_counter() - t0) * 1e3)
