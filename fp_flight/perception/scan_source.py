@@ -150,16 +150,25 @@ class QueueScanSource(ScanSource):
 
     def push(self, scan: Scan) -> None:
         with self._lock:
-            if len(self._queue) >= self._maxlen:
-                self._queue.popleft()
-                self._stats.overflow += 1
-            self._queue.append(scan)
+            self._append(scan)
 
     def poll(self) -> list[Scan]:
         with self._lock:
-            out = list(self._queue)
-            self._queue.clear()
+            out = self._drain()
             self._stats.scans += len(out)
+        return out
+
+    def _append(self, scan: Scan) -> None:
+        """Queue ``scan``, dropping (and counting) the oldest when full; lock held."""
+        if len(self._queue) >= self._maxlen:
+            self._queue.popleft()
+            self._stats.overflow += 1
+        self._queue.append(scan)
+
+    def _drain(self) -> list[Scan]:
+        """Everything queued, oldest first; lock held."""
+        out = list(self._queue)
+        self._queue.clear()
         return out
 
 
@@ -284,7 +293,7 @@ def _parse_hostport(url: str) -> tuple[str, int]:
     return u.hostname or "0.0.0.0", int(u.port)
 
 
-class UdpScanSource(ScanSource):
+class UdpScanSource(QueueScanSource):
     """Receives scans over UDP (module doc). ``address``: ``udp://HOST:PORT`` or
     ``(host, port)``; port 0 binds an ephemeral port (see :attr:`port`). ``drone``:
     accept only this drone id (others count as ``foreign``)."""
@@ -296,7 +305,7 @@ class UdpScanSource(ScanSource):
         maxlen: int = 32,
         rcvbuf: int = 1 << 22,
     ) -> None:
-        super().__init__()
+        super().__init__(maxlen)
         host, port = _parse_hostport(address) if isinstance(address, str) else address
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
@@ -308,8 +317,6 @@ class UdpScanSource(ScanSource):
         self._sock.settimeout(0.05)
         self.port = int(self._sock.getsockname()[1])
         self._assembler = ScanAssembler(self._stats, drone)
-        self._queue: collections.deque[Scan] = collections.deque()
-        self._maxlen = int(maxlen)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"scan-udp-{self.port}", daemon=True)
         self._thread.start()
@@ -327,16 +334,11 @@ class UdpScanSource(ScanSource):
             with self._lock:
                 scan = self._assembler.feed(data)
                 if scan is not None:
-                    if len(self._queue) >= self._maxlen:
-                        self._queue.popleft()
-                        self._stats.overflow += 1
-                    self._queue.append(scan)
+                    self._append(scan)
 
     def poll(self) -> list[Scan]:
-        with self._lock:
-            out = list(self._queue)
-            self._queue.clear()
-        return out
+        with self._lock:  # the assembler counts completed scans itself
+            return self._drain()
 
     def close(self) -> None:
         if self._stop.is_set():
