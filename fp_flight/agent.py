@@ -99,6 +99,12 @@ def mount_transform(mount_pitch_deg: float) -> np.ndarray:
     return pose_matrix(np.zeros(3), 0.0, mount_pitch_deg)
 
 
+def _targets_of(peers: list[PeerInfo]) -> np.ndarray:
+    """(K, 3) the current targets of the live peers."""
+    t = [p.target for p in peers if p.alive and p.target is not None]
+    return np.asarray(t, float).reshape(-1, 3)
+
+
 @dataclass
 class AgentStatus:
     """What the agent knows of itself, for logs, summaries and peers."""
@@ -132,7 +138,6 @@ class _Snapshot:
     velocity: np.ndarray
     peers: list[PeerInfo]
     peer_viewpoints: list[ViewpointSet]
-    peer_targets: np.ndarray
 
 
 @dataclass
@@ -353,13 +358,6 @@ class Agent:
                          p.target.position if p.target is not None else None, p.alive)
                 for p in self.comms.peers.values() if p.status is not None]
 
-    def _peer_targets(self) -> np.ndarray:
-        if self.comms is None:
-            return np.zeros((0, 3))
-        t = [p.target.position for p in self.comms.peers.values()
-             if p.alive and p.target is not None and p.target.position is not None]
-        return np.asarray(t, float).reshape(-1, 3)
-
     # --------------------------------------------------------------- planning
     def _snapshot(self, now: int) -> _Snapshot:
         frontiers, directions = self.frontiers.update()
@@ -370,7 +368,7 @@ class Agent:
         return _Snapshot(now, position, frontiers.copy(), directions.copy(),
                          crop_of(self.map, lo, hi),
                          np.asarray(self.link.state.velocity, dtype=float).copy(),
-                         self._peers(), self._peer_viewpoints(), self._peer_targets())
+                         self._peers(), self._peer_viewpoints())
 
     def _compute_plan(self, snap: _Snapshot) -> Plan:
         t0 = time.perf_counter()
@@ -393,7 +391,7 @@ class Agent:
         if mp.fp:
             priorities = self.prioritizer.prioritize(vps.positions, g.gains, snap.position)
         excluded = (near_any(vps.positions, self.visited, VISITED_RADIUS)
-                    | near_any(vps.positions, snap.peer_targets, PEER_TARGET_RADIUS))
+                    | near_any(vps.positions, _targets_of(snap.peers), PEER_TARGET_RADIUS))
         current = self._plan.target if self._plan is not None else None
         choice = self.planner.choose(PlanningContext(
             self.id, snap.position, snap.velocity, vps.positions, vps.yaws, g.gains,

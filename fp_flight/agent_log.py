@@ -116,14 +116,14 @@ class AgentLog:
     def _frontier_scenes(self, t: int, plan: Plan) -> None:
         """Frontiers and viewpoints (the heavy scenes: every ``SCENE_EVERY``-th plan)."""
         if len(plan.frontiers):
-            f = _thin(plan.frontiers)
+            f = plan.frontiers[::_stride(len(plan.frontiers))]
             self.w.scene(self.topic("frontiers"), t,
                          [scene.cubes("frontiers", t, f, 0.2, (1.0, 0.6, 0.0, 0.6))],
                          delete_all=True)
         vps = plan.viewpoints
         if vps is not None and len(vps.positions):
             value = plan.priorities.joint if plan.priorities is not None else plan.gains
-            k = max(1, len(value) // MAX_SCENE_POINTS)
+            k = _stride(len(value))
             pos, colors = vps.positions[::k], scene.ramp(value)[::k]
             ents = [scene.spheres("priority", t, pos, 0.25, colors)]
             if plan.priorities is not None and len(plan.priorities.weights):
@@ -176,10 +176,9 @@ class AgentLog:
         self.w.text(t_ns, level, f"uav{self.i}", text, drone=self.i)
 
 
-def _thin(points: np.ndarray) -> np.ndarray:
-    """About ``MAX_SCENE_POINTS`` rows (every k-th), to keep scene messages small."""
-    k = max(1, len(points) // MAX_SCENE_POINTS)
-    return points[::k]
+def _stride(n: int) -> int:
+    """Log every k-th of ``n`` items: about ``MAX_SCENE_POINTS``, to keep scenes small."""
+    return max(1, n // MAX_SCENE_POINTS)
 
 
 def _quat(r: np.ndarray) -> np.ndarray:
