@@ -157,12 +157,6 @@ class SensorConfig(_Section):
 class LimitsConfig(_Section):
     """Flight limits that every setpoint obeys (the paper's flights: 1 m/s, 1 m/s^2)."""
 
-    @model_validator(mode="after")
-    def _check(self) -> LimitsConfig:
-        if self.altitude[0] >= self.altitude[1]:
-            raise ValueError("limits.altitude must be (low, high) with low < high")
-        return self
-
     v_max: float = Field(1.0, gt=0, description="m/s")
     a_max: float = Field(1.0, gt=0, description="m/s^2")
     vz_max: float = Field(0.5, gt=0, description="m/s")
@@ -179,6 +173,12 @@ class LimitsConfig(_Section):
     fly_unknown: bool = Field(
         False, description="plan through unknown space (risky: it may hide obstacles)"
     )
+
+    @model_validator(mode="after")
+    def _check(self) -> LimitsConfig:
+        if self.altitude[0] >= self.altitude[1]:
+            raise ValueError("limits.altitude must be (low, high) with low < high")
+        return self
 
 
 class MapConfig(_Section):
