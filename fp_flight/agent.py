@@ -14,6 +14,8 @@ Plans and setpoints are in the map's frame (the LiDAR odometry); the autopilot's
 frame is assumed to agree with it, as it does when the odometry feeds the autopilot's
 estimator (external vision on PX4 / ArduPilot). The emulated autopilot reports ground
 truth instead, so the odometry's drift (under 1 % of distance) shows as a path offset.
+With ``map.odometry = "autopilot"`` scans are placed with the autopilot's own poses
+(recorded every tick) and the map is in the autopilot's frame.
 """
 
 from __future__ import annotations
@@ -51,6 +53,7 @@ from fp_flight.fp import (
 )
 from fp_flight.mission import Mission
 from fp_flight.perception import FrontierTracker, LidarOdometry, OdometryConfig, VoxelMap
+from fp_flight.perception.autopilot_odometry import AutopilotOdometry, PoseHistory
 from fp_flight.perception.scan import Scan
 from fp_flight.perception.scan_source import ScanSource
 from fp_flight.planners import (
@@ -193,12 +196,17 @@ class Agent:
         self.T_body_sensor = mount_transform(mission.sensor.mount_pitch)
         self.map = VoxelMap(voxel=mission.map.voxel, bounds=(lo, hi), source_id=drone_id)
         self.frontiers = FrontierTracker(self.map, (lo, hi))
-        self.odometry = LidarOdometry(
-            OdometryConfig(max_range=mission.sensor.range, min_range=mission.sensor.min_range,
-                           voxel_size=mission.map.icp_voxel,
-                           scan_period_s=1.0 / mission.sensor.rate),
-            pose_matrix(self.start_position, start.yaw) @ self.T_body_sensor,
-        )
+        odometry = OdometryConfig(max_range=mission.sensor.range,
+                                  min_range=mission.sensor.min_range,
+                                  voxel_size=mission.map.icp_voxel,
+                                  scan_period_s=1.0 / mission.sensor.rate)
+        self.autopilot_poses: PoseHistory | None = None
+        if mission.map.odometry == "autopilot":
+            self.autopilot_poses = PoseHistory()
+            self.odometry = AutopilotOdometry(odometry, self.T_body_sensor, self.autopilot_poses)
+        else:
+            self.odometry = LidarOdometry(
+                odometry, pose_matrix(self.start_position, start.yaw) @ self.T_body_sensor)
         self.sensor_model = SensorModel.from_mission(mission.sensor)
         p = mission.planner
         self.prioritizer = FrontierPrioritizer(
@@ -249,6 +257,9 @@ class Agent:
                                                 name=f"uav{self.id}-perception-planning")
                 self._worker.start()
         self._track_distance()
+        if self.autopilot_poses is not None and self.link.state.connected:
+            st = self.link.state
+            self.autopilot_poses.add(now, st.position, st.yaw_deg)
         ready = self.link.phase == Phase.READY
         if ready and not self._was_ready:
             st = self.link.state

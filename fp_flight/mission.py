@@ -186,6 +186,10 @@ class MapConfig(_Section):
 
     voxel: float = Field(0.2, gt=0, description="m")
     icp_voxel: float = Field(0.5, gt=0, description="KISS-ICP voxel, m")
+    odometry: Literal["lidar", "autopilot"] = Field(
+        "lidar", description="where scans are placed from: 'lidar' = KISS-ICP scan matching; "
+        "'autopilot' = the autopilot's pose estimate (RTK GNSS, motion capture; in the "
+        "emulator ground truth, as in the paper's simulations)")
 
 
 class PlannerConfig(_Section):
