@@ -23,7 +23,7 @@ import os
 import statistics
 import sys
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, fields
 from multiprocessing import get_context
@@ -39,6 +39,7 @@ FIG6_RANGES = (10.0, 20.0, 30.0)
 FIG6_TEAMS = (3, 4, 6, 8, 10)
 FP_CHOICES = {"both": (False, True), "on": (True,), "off": (False,)}
 CSV_NAME, MD_NAME = "table1.csv", "table1.md"
+EXPERIMENT_SCAN_POINTS = 8000
 
 
 @dataclass(frozen=True)
@@ -60,7 +61,11 @@ class Cell:
 
     def mission_dict(self) -> dict[str, Any]:
         """The cell's mission as plain TOML data: the paper's 50 m x 50 m x 2 m forest,
-        1 m/s, 1 m/s^2, 95 % coverage target (defaults of ``fp_flight.mission``)."""
+        1 m/s, 1 m/s^2, 95 % coverage target (defaults of ``fp_flight.mission``). As in the
+        paper's simulations, localisation is not under test: scans are placed with the
+        autopilot's pose (``map.odometry = "autopilot"``, ground truth in the emulator), and
+        8000-point scans (instead of 20,000, which KISS-ICP needs) keep a 4-drone mission
+        cheap enough to run a grid on two cores."""
         radio: dict[str, Any] = {"range": "unlimited" if self.radio_range is None
                                  else self.radio_range}
         fp = "+FP" if self.fp else "standard"
@@ -71,6 +76,8 @@ class Cell:
             "seed": 0,
             "world": {"kind": "forest", "density": self.density, "size": [50.0, 50.0]},
             "team": {"count": self.team},
+            "sensor": {"points": EXPERIMENT_SCAN_POINTS},
+            "map": {"odometry": "autopilot"},
             "planner": {"kind": self.planner, "fp": self.fp},
             "radio": radio,
             "success": {"coverage": 0.95, "time_limit": 1800.0},
@@ -231,8 +238,10 @@ def _init_worker() -> None:
         os.environ.setdefault(var, "1")
 
 
-def run_grid(jobs: list[RunJob], n_procs: int, progress: bool = True) -> list[RunRow]:
-    """Run the jobs over ``n_procs`` processes (skipping finished ones); rows in job order."""
+def run_grid(jobs: list[RunJob], n_procs: int, progress: bool = True,
+             on_row: Callable[[list[RunRow]], None] | None = None) -> list[RunRow]:
+    """Run the jobs over ``n_procs`` processes (skipping finished ones); rows in job order.
+    ``on_row`` gets the rows finished so far (in job order) after every run."""
     from tqdm import tqdm
 
     rows: dict[int, RunRow] = {}
@@ -260,6 +269,8 @@ def run_grid(jobs: list[RunJob], n_procs: int, progress: bool = True) -> list[Ru
                     except Exception as err:  # noqa: BLE001 - e.g. a worker killed by OOM
                         rows[i] = _row(jobs[i], None, f"error: {type(err).__name__}: {err}")
                     failed += not rows[i].success
+                    if on_row is not None:
+                        on_row([rows[k] for k in sorted(rows)])
                     bar.update(1)
                     bar.set_postfix_str(f"{failed} failed")
     bar.close()
@@ -395,9 +406,10 @@ def _check_choices(name: str, values: Sequence[Any], allowed: Sequence[Any]) -> 
 
 
 def make_jobs(cells: list[Cell], seeds: int, out: Path, overrides: list[str]) -> list[RunJob]:
-    """A job per (cell, seed), validated up front (a bad --set fails before any run)."""
+    """A job per (cell, seed), seed by seed (a grid cut short has every cell at some
+    seeds), validated up front (a bad --set fails before any run)."""
     jobs = [RunJob(c, k, tuple(overrides), str(out / "runs" / c.name / f"seed{k}"))
-            for c in cells for k in range(seeds)]
+            for k in range(seeds) for c in cells]
     if jobs:
         _mission(jobs[0])  # raises MissionError (exit 2) for a bad override
     return jobs
@@ -428,9 +440,14 @@ def bench_cli(args) -> int:
     jobs = make_jobs(cells, args.seeds, out, overrides)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    rows = run_grid(jobs, args.jobs or os.cpu_count() or 1, progress=not args.quiet)
-    write_csv(rows, out / CSV_NAME)
-    write_markdown(read_csv(out / CSV_NAME), out / MD_NAME)
+
+    def write_tables(rows: list[RunRow]) -> None:  # after every run: a cut grid keeps its rows
+        write_csv(rows, out / CSV_NAME)
+        write_markdown(read_csv(out / CSV_NAME), out / MD_NAME)
+
+    rows = run_grid(jobs, args.jobs or os.cpu_count() or 1, progress=not args.quiet,
+                    on_row=write_tables)
+    write_tables(rows)
     failed = sum(not r.success for r in rows)
     print(f"{len(rows)} runs ({failed} failed) in {time.perf_counter() - t0:.0f} s: "
           f"{out / CSV_NAME}, {out / MD_NAME}")

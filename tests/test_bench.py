@@ -171,3 +171,15 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path: Path, capsys: pytest.Captu
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and message in err
     assert not (tmp_path / "x").exists()
+
+
+def test_jobs_go_seed_by_seed_and_rows_are_reported_as_they_finish(tmp_path: Path) -> None:
+    from emulator.bench import make_jobs, run_grid
+
+    cells = expand_grid(["sparse"], [1], ["greedy"], "both")
+    jobs = make_jobs(cells, 2, tmp_path, ["world.size=[12,12]", "sensor.points=3000",
+                                          "success.time_limit=2"])
+    assert [(j.cell.fp, j.seed) for j in jobs] == [(False, 0), (True, 0), (False, 1), (True, 1)]
+    seen: list[int] = []
+    rows = run_grid(jobs[:2], 2, progress=False, on_row=lambda done: seen.append(len(done)))
+    assert seen == [1, 2] and [r.fp for r in rows] == [False, True]
