@@ -17,9 +17,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from fp_flight.clock import Clock
+from fp_flight.control.dense_mirror import DenseMirror
 from fp_flight.logging import LogWriter, messages, scene, topics, yaw_quat
 from fp_flight.mission import Mission
-from fp_flight.perception import FREE, OCCUPIED
+from fp_flight.perception import OCCUPIED, UNKNOWN
 from fp_flight.perception.scan import Scan
 
 if TYPE_CHECKING:
@@ -52,6 +53,7 @@ class AgentLog:
         self._fp_plans = 0
         self._plans = 0
         self._mount_sent = False
+        self._mirror: DenseMirror | None = None
 
     def topic(self, leaf: str) -> str:
         return topics.uav(self.i, leaf)
@@ -92,18 +94,21 @@ class AgentLog:
                                channels={"t": scan.times})
 
     def map_snapshot(self, now: int, agent: Agent) -> None:
+        """Map stats and the voxel grid of the mission bounds, from one dense crop (kept up
+        to date block by block, see :class:`DenseMirror`)."""
         m = agent.map
-        known = m.known_centers(self.lo, self.hi)
-        occupied = m.occupied_centers(self.lo, self.hi)
-        n_known, n_occ = len(known), len(occupied)
+        if self._mirror is None or self._mirror.map is not m:
+            self._mirror = DenseMirror(m, self.lo, self.hi)
+        origin, states = self._mirror.dense(self.lo, self.hi)
+        n_known = int(np.count_nonzero(states != UNKNOWN))
+        n_occ = int(np.count_nonzero(states == OCCUPIED))
         self.w.message(self.topic("map_stats"), now, messages.map_stats(
             n_known, n_known - n_occ, n_occ, agent.status.n_frontiers,
             min(1.0, n_known / max(self.volume_voxels, 1.0))))
-        origin, states = m.dense(self.lo, self.hi)
-        # VoxelGrid cells: 0 unknown, 1 free, 2 occupied, indexed [z, y, x]
-        grid = np.select([states == FREE, states == OCCUPIED], [1, 2], 0).astype(np.uint8)
-        self.w.voxel_grid(self.topic("map_grid"), now,
-                          np.ascontiguousarray(grid.transpose(2, 1, 0)), origin, m.voxel)
+        # VoxelGrid cells: 0 unknown, 1 free, 2 occupied (the map's own state codes),
+        # indexed [z, y, x]
+        grid = np.ascontiguousarray(states.transpose(2, 1, 0)).view(np.uint8)
+        self.w.voxel_grid(self.topic("map_grid"), now, grid, origin, m.voxel)
 
     # ------------------------------------------------------------------ plans
     def plan(self, now: int, plan: Plan) -> None:

@@ -16,7 +16,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fp_flight.perception.voxel_map import BLOCK, FREE, UNKNOWN, VoxelMap, pack_blocks
+from fp_flight.perception.voxel_map import (
+    BLOCK,
+    FREE,
+    UNKNOWN,
+    VoxelMap,
+    pack_blocks,
+    unpack_blocks,
+)
 
 _DIRS = np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1]], np.int64)
 
@@ -69,10 +76,9 @@ class FrontierTracker:
         changed = m.changed_blocks_since(self._seen_version)
         self._seen_version = version
         if changed.shape[0]:
-            dirty = np.unique(
-                np.concatenate([changed, (changed[:, None, :] + _DIRS[None]).reshape(-1, 3)]),
-                axis=0,
-            )
+            near = np.concatenate([changed, (changed[:, None, :] + _DIRS[None]).reshape(-1, 3)])
+            # keys sort as (x, y, z) do: the order of np.unique(axis=0), ~10x faster
+            dirty = unpack_blocks(np.unique(pack_blocks(near)))
             size = BLOCK * m.voxel
             overlaps = np.all(((dirty + 1) * size > self.lo) & (dirty * size <= self.hi), 1)
             dirty = dirty[overlaps]
