@@ -10,7 +10,8 @@ std of the time to the coverage target over successful seeds, the FP improvement
 
 Like ``emulator/missions.py`` this is a harness that joins the emulator and fp_flight: it
 builds typed missions with ``fp_flight.mission`` and reads logs with ``fp_flight.review``.
-Sweeps larger than one machine would go on Ray or Dask (future work, not here).
+Sweeps larger than one machine run on a Dask cluster (``--scheduler tcp://host:8786``,
+the ``cluster`` extra): the same jobs go through Dask's ``concurrent.futures`` executor.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import statistics
 import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, fields
 from multiprocessing import get_context
 from pathlib import Path
@@ -238,10 +239,26 @@ def _init_worker() -> None:
         os.environ.setdefault(var, "1")
 
 
+def dask_executor(address: str) -> Executor:
+    """A ``concurrent.futures`` executor on the Dask cluster at ``address``."""
+    try:
+        from distributed import Client
+    except ImportError as err:
+        raise UsageError("--scheduler needs Dask: pip install 'fp-flight[cluster]'") from err
+    try:
+        client = Client(address, timeout=10)
+    except (OSError, TimeoutError, ValueError) as err:
+        raise UsageError(f"--scheduler: cannot reach a Dask scheduler at {address}: "
+                         f"{err}") from err
+    return client.get_executor(pure=False)
+
+
 def run_grid(jobs: list[RunJob], n_procs: int, progress: bool = True,
-             on_row: Callable[[list[RunRow]], None] | None = None) -> list[RunRow]:
-    """Run the jobs over ``n_procs`` processes (skipping finished ones); rows in job order.
-    ``on_row`` gets the rows finished so far (in job order) after every run."""
+             on_row: Callable[[list[RunRow]], None] | None = None,
+             executor: Executor | None = None) -> list[RunRow]:
+    """Run the jobs over ``n_procs`` local processes, or on ``executor`` (e.g.
+    :func:`dask_executor`), skipping finished ones; rows in job order. ``on_row`` gets the
+    rows finished so far (in job order) after every run."""
     from tqdm import tqdm
 
     rows: dict[int, RunRow] = {}
@@ -255,9 +272,11 @@ def run_grid(jobs: list[RunJob], n_procs: int, progress: bool = True,
                file=sys.stderr, dynamic_ncols=True)
     failed = sum(not r.success for r in rows.values())
     if todo:
-        with ProcessPoolExecutor(max_workers=max(1, min(n_procs, len(todo))),
-                                 mp_context=get_context("spawn"),
-                                 initializer=_init_worker) as pool:
+        if executor is None:
+            executor = ProcessPoolExecutor(max_workers=max(1, min(n_procs, len(todo))),
+                                           mp_context=get_context("spawn"),
+                                           initializer=_init_worker)
+        with executor as pool:
             pending: dict[Future[RunRow], int] = {pool.submit(run_job, jobs[i]): i
                                                   for i in todo}
             while pending:
@@ -445,8 +464,9 @@ def bench_cli(args) -> int:
         write_csv(rows, out / CSV_NAME)
         write_markdown(read_csv(out / CSV_NAME), out / MD_NAME)
 
+    executor = dask_executor(args.scheduler) if args.scheduler else None
     rows = run_grid(jobs, args.jobs or os.cpu_count() or 1, progress=not args.quiet,
-                    on_row=write_tables)
+                    on_row=write_tables, executor=executor)
     write_tables(rows)
     failed = sum(not r.success for r in rows)
     print(f"{len(rows)} runs ({failed} failed) in {time.perf_counter() - t0:.0f} s: "

@@ -72,6 +72,10 @@ def _parser() -> argparse.ArgumentParser:
                        help="radio ranges in m (Fig. 6; default unlimited)")
     bench.add_argument("--seeds", type=int, default=5, help="seeds 0..N-1 per cell")
     bench.add_argument("--jobs", type=int, default=None, help="processes (default: cores)")
+    bench.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="run on a Dask cluster (e.g. tcp://host:8786; needs the "
+                       "'cluster' extra, fp-flight on every worker and --out on a shared "
+                       "filesystem) instead of local processes")
     bench.add_argument("--out", default="logs/bench")
     bench.add_argument("--set", dest="overrides", action="append", default=[],
                        metavar="KEY=VALUE", nargs="+")

@@ -183,3 +183,24 @@ def test_jobs_go_seed_by_seed_and_rows_are_reported_as_they_finish(tmp_path: Pat
     seen: list[int] = []
     rows = run_grid(jobs[:2], 2, progress=False, on_row=lambda done: seen.append(len(done)))
     assert seen == [1, 2] and [r.fp for r in rows] == [False, True]
+
+
+def test_grid_runs_on_a_dask_cluster(tmp_path: Path) -> None:
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        out = tmp_path / "d"
+        code = main(["bench", "table1", "--densities", "sparse", "--teams", "1", "--planners",
+                     "greedy", "--seeds", "1", "--out", str(out), "--quiet",
+                     "--scheduler", cluster.scheduler_address, *TINY])
+    rows = _rows(out / "table1.csv")
+    assert code == 0 and len(rows) == 2 and all(r["success"] == "True" for r in rows)
+    assert all((out / "runs" / r["cell"] / "seed0" / f"{r['cell']}.mcap").exists() for r in rows)
+
+
+def test_unreachable_scheduler_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    code = main(["bench", "table1", "--densities", "sparse", "--teams", "1", "--planners",
+                 "greedy", "--seeds", "1", "--out", str(tmp_path / "u"), "--quiet",
+                 "--scheduler", "tcp://127.0.0.1:9", *TINY])
+    assert code == 2 and "cannot reach a Dask scheduler" in capsys.readouterr().err
