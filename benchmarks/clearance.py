@@ -14,7 +14,10 @@ centre.
 
 Per run it prints the minimum clearance, when, and the pose error then; on a collision the
 last 3 s of the series, the path being flown (``agent._flying_path``) and whether what is left
-of it is clear in the agent's map (the planner's own check) and in truth. A drone is in
+of it is clear in the agent's map (the planner's own check) and in truth. Columns:
+``Series.COLS`` (``e*`` estimated minus true position, ``s*`` the setpoint, ``*clear`` true
+/ map clearances, ``drift`` the pose error at the odometry's own stamp, without the scan
+latency). A drone is in
 danger below ``drone_radius + 0.1`` m; it crashes below ``drone_radius``. The series of
 every run go to ``DIR/<name>-<size>m-<planner>-fp<0|1>-<odometry>-seed<N>.npz``
 and a line per run to ``DIR/runs.jsonl``.
@@ -26,6 +29,7 @@ import argparse
 import json
 import tempfile
 import time
+from collections import deque
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -63,7 +67,10 @@ class RunResult:
     pose_error_at_min: float
     map_clearance_at_min: float
     setpoint_clearance_at_min: float
+    setpoint_map_clearance_at_min: float
+    drift_at_min: float
     max_pose_error: float
+    max_drift: float
     near_misses: int
 
 
@@ -71,7 +78,7 @@ class Series:
     """Per-tick columns for one drone, grown in chunks."""
 
     COLS = ("t", "x", "y", "z", "ex", "ey", "ez", "sx", "sy", "sz", "speed", "clear",
-            "sp_clear", "map_clear", "phase", "tx", "ty", "tz")
+            "sp_clear", "map_clear", "sp_map_clear", "drift", "phase", "tx", "ty", "tz")
 
     def __init__(self) -> None:
         self.rows: list[list[float]] = []
@@ -96,10 +103,9 @@ def surface_distance(scene: o3d.t.geometry.RaycastingScene, pts: np.ndarray) -> 
     return scene.compute_distance(q).numpy().astype(float)
 
 
-def map_clearance(agent, radius: float = 1.5) -> float:
-    """Distance (m) from the agent's estimated position to its map's nearest OCCUPIED voxel
-    centre within ``radius`` (inf if none): what the agent believes its clearance is."""
-    p = agent.position
+def map_clearance(agent, p: np.ndarray, radius: float = 1.5) -> float:
+    """Distance (m) from ``p`` (map frame) to the agent's map's nearest OCCUPIED voxel
+    centre within ``radius`` (inf if none): the clearance the agent's map shows there."""
     occ = agent.map.occupied_centers(p - radius, p + radius)
     if len(occ) == 0:
         return float("inf")
@@ -123,6 +129,7 @@ def run_one(mission: Mission, out_dir: Path, near_map: float) -> tuple[RunResult
         scene = ls.world.obstacle_scene
         radius = mission.team.drone_radius
         series = {d.id: Series() for d in ls.drones}
+        hist: dict[int, deque] = {d.id: deque(maxlen=20) for d in ls.drones}
         reason = None
         wall0 = time.perf_counter()
         crashed: int | None = None
@@ -140,11 +147,16 @@ def run_one(mission: Mission, out_dir: Path, near_map: float) -> tuple[RunResult
                 for k, d in enumerate(air):
                     a, t = d.agent, d.vehicle.truth
                     err = a.position - t.position_enu
-                    mc = map_clearance(a) if dist[k] < near_map else float("nan")
+                    mc = smc = float("nan")
+                    if dist[k] < near_map:
+                        mc, smc = map_clearance(a, a.position), map_clearance(a, sps[k])
+                    hist[d.id].append((ls.clock.now_ns(), t.position_enu))
+                    drift = _drift(a, hist[d.id])
                     tgt = a.status.target if a.status.target is not None else np.full(3, np.nan)
                     series[d.id].add([now, *t.position_enu, *err, *sps[k],
                                       float(np.linalg.norm(t.velocity_enu)), dist[k],
-                                      dist[len(air) + k], mc, _phase_code(a.status.phase),
+                                      dist[len(air) + k], mc, smc, drift,
+                                      _phase_code(a.status.phase),
                                       *tgt])
                     if t.crashed and crashed is None:
                         crashed = d.id
@@ -161,9 +173,21 @@ def run_one(mission: Mission, out_dir: Path, near_map: float) -> tuple[RunResult
            f"-seed{mission.seed}")
     np.savez_compressed(out_dir / f"{tag}.npz", **arrays,
                         cols=np.array(Series.COLS))
-    allrows = np.vstack([a for a in arrays.values() if len(a)] or [np.zeros((0, 18))])
+    allrows = np.vstack([a for a in arrays.values() if len(a)] or [np.zeros((0, len(Series.COLS)))])
     res = _result(mission, reason or "interrupted", summary.coverage, allrows, wall, radius)
     return res, crash_info
+
+
+def _drift(agent, hist: deque) -> float:
+    """Error (m) of the latest odometry pose against the truth at that pose's own stamp
+    (mid-sweep), i.e. the pose error without the scan latency; NaN if not in the history."""
+    stamp = getattr(agent.odometry, "_last_stamp_ns", None)
+    if stamp is None:
+        return float("nan")
+    for t_ns, p in reversed(hist):
+        if t_ns <= stamp:
+            return float(np.linalg.norm(agent.position - p))
+    return float("nan")
 
 
 def _result(mission: Mission, reason: str, coverage: float, rows: np.ndarray, wall: float,
@@ -174,15 +198,17 @@ def _result(mission: Mission, reason: str, coverage: float, rows: np.ndarray, wa
         k = int(np.argmin(rows[:, c("clear")]))
         r = rows[k]
         mins = (float(r[c("clear")]), float(r[c("t")]), float(err[k]), float(r[c("map_clear")]),
-                float(r[c("sp_clear")]))
+                float(r[c("sp_clear")]), float(r[c("sp_map_clear")]), float(r[c("drift")]))
         near = rows[:, c("clear")] < radius + NEAR_MISS_MARGIN
         episodes = int(np.count_nonzero(near[1:] & ~near[:-1]) + int(near[0]))
         sim = float(rows[-1, c("t")])
     else:
-        mins, episodes, sim = (float("inf"), 0.0, 0.0, float("nan"), float("inf")), 0, 0.0
+        mins, episodes, sim = (float("inf"), 0.0, 0.0, *[float("nan")] * 4), 0, 0.0
     return RunResult(mission.name, mission.planner.kind, mission.planner.fp, mission.seed,
                      str(getattr(mission.map, "odometry", "lidar")), float(mission.world.size[0]),
-                     reason, sim, wall, coverage, *mins, float(err.max()), episodes)
+                     reason, sim, wall, coverage, *mins, float(err.max()),
+                     float(np.nanmax(rows[:, c("drift")])) if len(rows) else float("nan"),
+                     episodes)
 
 
 def _crash_report(ls: Lockstep, i: int, series: dict[int, Series], scene) -> dict:
@@ -204,7 +230,7 @@ def _crash_report(ls: Lockstep, i: int, series: dict[int, Series], scene) -> dic
         "path_truth_clearance": path_truth_clearance(scene, path) if len(path) else None,
         "ahead_truth_clearance": path_truth_clearance(scene, ahead) if len(ahead) else None,
         "trajectory_start_s": a._trajectory.t0_ns / NS if a._trajectory is not None else None,
-        "map_clearance_now": map_clearance(a),
+        "map_clearance_now": map_clearance(a, a.position),
     }
     return info
 
@@ -217,7 +243,10 @@ def _print_run(r: RunResult, crash: dict, radius: float) -> None:
           f"{r.wall_s:.0f} wall s) | min clearance {r.min_clearance:.3f} m at {r.t_min:.1f} s, "
           f"pose error then {r.pose_error_at_min:.3f} m (max {r.max_pose_error:.3f}), map "
           f"clearance then {r.map_clearance_at_min:.3f} m, setpoint clearance "
-          f"{r.setpoint_clearance_at_min:.3f} m, near-miss episodes {r.near_misses} [{flag}]",
+          f"{r.setpoint_clearance_at_min:.3f} m (in its map "
+          f"{r.setpoint_map_clearance_at_min:.3f}), "
+          f"drift then {r.drift_at_min:.3f} m (max {r.max_drift:.3f}), near-miss episodes "
+          f"{r.near_misses} [{flag}]",
           flush=True)
     if crash:
         print("  last 3 s (every 0.2 s): " + ", ".join(Series.COLS), flush=True)
