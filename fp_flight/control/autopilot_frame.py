@@ -1,0 +1,122 @@
+"""Setpoints from the map frame into the autopilot's local frame.
+
+The agent plans in its map frame (the LiDAR odometry's world ENU, metres); the autopilot
+flies its setpoints in its own local frame (ENU here; the vehicle link does the NED part).
+The two agree only when the odometry feeds the autopilot's estimator (external vision). When
+they do not (GNSS, an optical-flow estimate, the emulator's ground truth) the odometry's drift
+``e`` is the gap between them, and a map-frame setpoint flown in the autopilot's frame puts
+the drone ``e`` away from where the map says it is: next to a trunk, the drift comes straight
+off the safety margin.
+
+:class:`AutopilotFrame` measures that gap as a translation, at the odometry's own stamps
+(``observe``: the map pose of a registered scan, at mid-sweep) against the autopilot's
+positions recorded every control tick (``record``) and interpolated to the same stamp, so the
+scan latency (50-150 ms, 5-15 cm at 1 m/s) is not mistaken for drift and does not jitter the
+setpoints. The applied offset slews towards the measured one at no more than ``max_rate``
+(m/s), so a correction never makes a setpoint jump; the limiter downstream still bounds every
+step. A translation is enough: what matters near an obstacle is the error where the drone is.
+
+Thread-safe: the control loop records and converts, the perception thread observes.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+
+import numpy as np
+
+from fp_flight.clock import NS_PER_S
+from fp_flight.control.setpoint import Setpoint
+
+__all__ = ["AutopilotFrame"]
+
+
+class AutopilotFrame:
+    """Autopilot-minus-map translation (world ENU, m), measured at odometry stamps.
+
+    ``horizon_s``: how much autopilot history is kept (s; longer than the scan latency);
+    ``max_rate``: fastest change of the applied offset (m/s); ``max_offset``: a measured
+    gap larger than this (m) is taken for a glitch and ignored (counted in ``rejected``).
+    """
+
+    def __init__(self, horizon_s: float = 1.0, max_rate: float = 0.1,
+                 max_offset: float = 5.0) -> None:
+        self.horizon_ns = int(horizon_s * NS_PER_S)
+        self.max_rate = float(max_rate)
+        self.max_offset = float(max_offset)
+        self.rejected = 0
+        self._times: deque[int] = deque()
+        self._positions: deque[np.ndarray] = deque()
+        self._target = np.zeros(3)
+        self._applied = np.zeros(3)
+        self._applied_t: int | None = None
+        self._lock = threading.Lock()
+
+    @property
+    def target(self) -> np.ndarray:
+        """The latest measured autopilot-minus-map offset (m)."""
+        with self._lock:
+            return self._target.copy()
+
+    def record(self, t_ns: int, autopilot_position: np.ndarray) -> None:
+        """The autopilot's reported position (its local frame, ENU m) at mission time
+        ``t_ns``; non-finite or out-of-order samples are ignored."""
+        p = np.asarray(autopilot_position, dtype=float).reshape(3)
+        if not np.all(np.isfinite(p)):
+            return
+        with self._lock:
+            if self._times and t_ns <= self._times[-1]:
+                return
+            self._times.append(int(t_ns))
+            self._positions.append(p.copy())
+            while self._times[0] < t_ns - self.horizon_ns:
+                self._times.popleft()
+                self._positions.popleft()
+
+    def observe(self, stamp_ns: int, map_position: np.ndarray) -> bool:
+        """The map-frame position (m) the odometry gives for ``stamp_ns``; updates the
+        measured offset and returns True when the autopilot history brackets the stamp."""
+        m = np.asarray(map_position, dtype=float).reshape(3)
+        if not np.all(np.isfinite(m)):
+            self.rejected += 1
+            return False
+        with self._lock:
+            ap = self._autopilot_at(int(stamp_ns))
+            if ap is None:
+                return False
+            gap = ap - m
+            if float(np.linalg.norm(gap)) > self.max_offset:
+                self.rejected += 1
+                return False
+            self._target = gap
+            return True
+
+    def _autopilot_at(self, t: int) -> np.ndarray | None:
+        ts = self._times
+        if not ts or t < ts[0] or t > ts[-1]:
+            return None
+        k = int(np.searchsorted(np.fromiter(ts, np.int64, len(ts)), t))
+        if ts[k] == t:
+            return self._positions[k].copy()
+        f = (t - ts[k - 1]) / (ts[k] - ts[k - 1])
+        return self._positions[k - 1] + f * (self._positions[k] - self._positions[k - 1])
+
+    def offset(self, t_ns: int) -> np.ndarray:
+        """The applied autopilot-minus-map offset (m) at mission time ``t_ns``: the
+        measured one, approached at no more than ``max_rate``."""
+        with self._lock:
+            if self._applied_t is None or t_ns <= self._applied_t:
+                self._applied_t = int(t_ns) if self._applied_t is None else self._applied_t
+                return self._applied.copy()
+            step = self.max_rate * (t_ns - self._applied_t) / NS_PER_S
+            d = self._target - self._applied
+            n = float(np.linalg.norm(d))
+            self._applied = self._target.copy() if n <= step else self._applied + d * (step / n)
+            self._applied_t = int(t_ns)
+            return self._applied.copy()
+
+    def to_autopilot(self, sp: Setpoint) -> Setpoint:
+        """A map-frame setpoint in the autopilot's frame (position shifted by the offset;
+        velocity and yaw unchanged: the offset is a translation)."""
+        return Setpoint(sp.t_ns, sp.position + self.offset(sp.t_ns), sp.velocity, sp.yaw_deg)
