@@ -17,7 +17,6 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from fp_flight.clock import Clock
-from fp_flight.control.dense_mirror import DenseMirror
 from fp_flight.logging import LogWriter, messages, scene, topics, yaw_quat
 from fp_flight.mission import Mission
 from fp_flight.perception import OCCUPIED, UNKNOWN
@@ -53,7 +52,6 @@ class AgentLog:
         self._fp_plans = 0
         self._plans = 0
         self._mount_sent = False
-        self._mirror: DenseMirror | None = None
 
     def topic(self, leaf: str) -> str:
         return topics.uav(self.i, leaf)
@@ -95,11 +93,10 @@ class AgentLog:
 
     def map_snapshot(self, now: int, agent: Agent) -> None:
         """Map stats and the voxel grid of the mission bounds, from one dense crop (kept up
-        to date block by block, see :class:`DenseMirror`)."""
+        to date block by block: ``agent.dense_map``, a
+        :class:`~fp_flight.control.dense_mirror.DenseMirror` of ``agent.map``)."""
         m = agent.map
-        if self._mirror is None or self._mirror.map is not m:
-            self._mirror = DenseMirror(m, self.lo, self.hi)
-        origin, states = self._mirror.dense(self.lo, self.hi)
+        origin, states = agent.dense_map.dense(self.lo, self.hi)
         n_known = int(np.count_nonzero(states != UNKNOWN))
         n_occ = int(np.count_nonzero(states == OCCUPIED))
         self.w.message(self.topic("map_stats"), now, messages.map_stats(

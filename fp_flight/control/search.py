@@ -32,19 +32,22 @@ from skimage.graph import MCP_Geometric
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
 
 
-_RANK = np.array([1, 0, 2], dtype=np.int8)  # UNKNOWN, FREE, OCCUPIED -> pooling rank
-_UNRANK = np.array([FREE, UNKNOWN, OCCUPIED], dtype=np.int8)
+def _rank(states: np.ndarray) -> np.ndarray:
+    """Pooling rank FREE 0 < UNKNOWN 1 < OCCUPIED 2 of int8 states (the map of UNKNOWN 0,
+    FREE 1, OCCUPIED 2 swaps its two lowest codes; the map is its own inverse)."""
+    return states ^ (states < OCCUPIED).view(np.int8)
 
 
 def _pool(states: np.ndarray, c: int) -> np.ndarray:
     """Max-pool an (X, Y, Z) state crop into c-blocks: OCCUPIED if any voxel is, else UNKNOWN
     if any is, else FREE; padding counts as UNKNOWN. (Strided maxima, one axis at a time.)"""
     pad = [(0, (-n) % c) for n in states.shape]
-    r = np.pad(_RANK[states], pad, constant_values=_RANK[UNKNOWN])
+    r = np.pad(_rank(states.astype(np.int8, copy=False)), pad, constant_values=_rank(
+        np.array(UNKNOWN, np.int8)))
     for axis in range(3):
         parts = [r[(slice(None),) * axis + (slice(k, None, c),)] for k in range(c)]
         r = np.maximum.reduce(parts)
-    return _UNRANK[r]
+    return _rank(r)
 
 
 def traversable_mask(
