@@ -28,6 +28,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fp_flight.perception.block_kernels import (
+    apply_marks,
+    dense_crop,
+    refuse,
+    touched_blocks,
+    voxel_centers,
+)
 from fp_flight.perception.map_delta import (
     BLOCK_VOXELS,
     LOG_ODDS_MAX_Q,
@@ -37,7 +44,13 @@ from fp_flight.perception.map_delta import (
     DeltaLayer,
     MapDelta,
 )
-from fp_flight.perception.ray_carving import MARK_FREE, MARK_HIT, carve_rays
+from fp_flight.perception.ray_carving import (
+    MARK_FREE,
+    MARK_HIT,
+    bounding_box,
+    carve_rays,
+    ray_ends,
+)
 
 UNKNOWN = np.int8(0)
 FREE = np.int8(1)
@@ -55,9 +68,8 @@ _MAX_SCRATCH_VOXELS = 1 << 26  # 64 MB of int8 scratch per carving pass
 _MARK_TO_Q = np.zeros(3, np.int16)
 _MARK_TO_Q[MARK_FREE] = MISS_Q
 _MARK_TO_Q[MARK_HIT] = HIT_Q
-_LOCAL = np.stack(
-    np.meshgrid(np.arange(BLOCK), np.arange(BLOCK), np.arange(BLOCK), indexing="ij"), -1
-).reshape(-1, 3)  # (512, 3) voxel offsets inside a block, row order of the pools
+_NO_LO = np.full(3, np.iinfo(np.int64).min // 2)  # voxel index bounds standing for "no bound"
+_NO_HI = np.full(3, np.iinfo(np.int64).max // 2)
 
 
 @dataclass(frozen=True)
@@ -85,27 +97,6 @@ def unpack_blocks(keys: np.ndarray) -> np.ndarray:
     """Inverse of :func:`pack_blocks`."""
     k = np.asarray(keys, dtype=np.int64)
     return np.stack([(k >> (2 * _BITS)) & _MASK, (k >> _BITS) & _MASK, k & _MASK], 1) - _OFF
-
-
-class _Layer:
-    """One source's log-odds per voxel plus, per block, the source's version and the local
-    map version at which this map last changed the block of this layer."""
-
-    def __init__(self, capacity: int) -> None:
-        self.values = np.full((capacity, BLOCK_VOXELS), UNOBSERVED, np.int8)
-        self.src_version = np.full(capacity, -1, np.int64)
-        self.local_version = np.full(capacity, -1, np.int64)
-
-    def grow(self, capacity: int) -> None:
-        n = self.values.shape[0]
-        self.values = np.concatenate(
-            [self.values, np.full((capacity - n, BLOCK_VOXELS), UNOBSERVED, np.int8)]
-        )
-        self.src_version = np.concatenate([self.src_version, np.full(capacity - n, -1)])
-        self.local_version = np.concatenate([self.local_version, np.full(capacity - n, -1)])
-
-    def nbytes(self, n: int) -> int:
-        return n * (BLOCK_VOXELS + 16)
 
 
 class VoxelMap:
@@ -139,7 +130,13 @@ class VoxelMap:
         self._state = np.zeros((cap, BLOCK_VOXELS), np.int8)
         self._block_version = np.zeros(cap, np.int64)  # local version of last value change
         self._state_version = np.zeros(cap, np.int64)  # local version of last state change
-        self._layers: dict[int, _Layer] = {self.source_id: _Layer(cap)}
+        # Layers: row ``_layer_row[source]`` of ``_values`` (L, cap, 512) holds that source's
+        # log-odds; per block its version at the source and the local map version at which
+        # this map last changed the block of the layer. The own layer is row 0.
+        self._layer_row: dict[int, int] = {self.source_id: 0}
+        self._values = np.full((1, cap, BLOCK_VOXELS), UNOBSERVED, np.int8)
+        self._src_version = np.full((1, cap), -1, np.int64)
+        self._local_version = np.full((1, cap), -1, np.int64)
 
     # ------------------------------------------------------------------ storage
     @property
@@ -150,7 +147,7 @@ class VoxelMap:
     @property
     def sources(self) -> list[int]:
         """Ids of the layers held (own first)."""
-        return [self.source_id] + sorted(s for s in self._layers if s != self.source_id)
+        return [self.source_id] + sorted(s for s in self._layer_row if s != self.source_id)
 
     def nbytes(self) -> int:
         """Bytes of the map's block pools as allocated (capacity grows by doubling, so up
@@ -158,7 +155,7 @@ class VoxelMap:
         cap = self._coords.shape[0]
         per_block = 2 * BLOCK_VOXELS + 3 * 8 + 2 * 8
         index = 100 * len(self._index)  # a dict entry with its int key and value
-        return cap * per_block + sum(la.nbytes(cap) for la in self._layers.values()) + index
+        return cap * per_block + self._values.shape[0] * cap * (BLOCK_VOXELS + 16) + index
 
     def _grow(self, need: int) -> None:
         cap = self._coords.shape[0]
@@ -171,15 +168,30 @@ class VoxelMap:
         self._state = np.concatenate([self._state, np.zeros((pad, BLOCK_VOXELS), np.int8)])
         self._block_version = np.concatenate([self._block_version, np.zeros(pad, np.int64)])
         self._state_version = np.concatenate([self._state_version, np.zeros(pad, np.int64)])
-        for layer in self._layers.values():
-            layer.grow(new)
+        n_layers = self._values.shape[0]
+        self._values = np.concatenate(
+            [self._values, np.full((n_layers, pad, BLOCK_VOXELS), UNOBSERVED, np.int8)], 1
+        )
+        self._src_version = np.concatenate(
+            [self._src_version, np.full((n_layers, pad), -1, np.int64)], 1
+        )
+        self._local_version = np.concatenate(
+            [self._local_version, np.full((n_layers, pad), -1, np.int64)], 1
+        )
 
-    def _layer(self, source: int) -> _Layer:
-        layer = self._layers.get(source)
-        if layer is None:
-            layer = _Layer(self._coords.shape[0])
-            self._layers[source] = layer
-        return layer
+    def _layer(self, source: int) -> int:
+        """Row of ``source``'s layer, added (all unobserved) if new."""
+        row = self._layer_row.get(source)
+        if row is None:
+            row = self._values.shape[0]
+            cap = self._coords.shape[0]
+            self._values = np.concatenate(
+                [self._values, np.full((1, cap, BLOCK_VOXELS), UNOBSERVED, np.int8)]
+            )
+            self._src_version = np.concatenate([self._src_version, np.full((1, cap), -1)])
+            self._local_version = np.concatenate([self._local_version, np.full((1, cap), -1)])
+            self._layer_row[source] = row
+        return row
 
     def _lookup(self, keys: np.ndarray) -> np.ndarray:
         """(K,) int64 keys -> (K,) slots, -1 where the block does not exist."""
@@ -211,21 +223,17 @@ class VoxelMap:
 
     # ------------------------------------------------------------------ fusion
     def _refuse(self, slots: np.ndarray) -> None:
-        """Recompute fused log-odds and states of ``slots`` from all layers; stamps versions
-        of the blocks whose values or states changed with ``self.version``."""
-        total = np.zeros((slots.size, BLOCK_VOXELS), np.int16)
-        observed = np.zeros((slots.size, BLOCK_VOXELS), bool)
-        for layer in self._layers.values():
-            v = layer.values[slots]
-            obs = v != UNOBSERVED
-            total += np.where(obs, v, 0)
-            observed |= obs
-        fused = np.clip(total, LOG_ODDS_MIN_Q, LOG_ODDS_MAX_Q).astype(np.int8)
-        state = np.where(observed, np.where(fused > 0, OCCUPIED, FREE), UNKNOWN).astype(np.int8)
-        changed = (fused != self._fused[slots]).any(1) | (state != self._state[slots]).any(1)
-        state_changed = (state != self._state[slots]).any(1)
-        self._fused[slots] = fused
-        self._state[slots] = state
+        """Recompute fused log-odds and states of the unique ``slots`` from all layers;
+        stamps versions of the blocks whose values or states changed with ``self.version``."""
+        changed, state_changed = refuse(
+            self._values,
+            slots,
+            self._fused,
+            self._state,
+            LOG_ODDS_MIN_Q,
+            LOG_ODDS_MAX_Q,
+            UNOBSERVED,
+        )
         self._block_version[slots[changed]] = self.version
         self._state_version[slots[state_changed]] = self.version
 
@@ -249,20 +257,16 @@ class VoxelMap:
         if not np.all(np.isfinite(o)) or not np.isfinite(max_range) or max_range <= 0:
             return IntegrateStats(n_rays, 0, 0, n_rays, 0, 0, 0, _ms(t0))
         vec = pts - o
-        dist = np.sqrt(np.einsum("ij,ij->i", vec, vec))
-        good = np.isfinite(dist) & (dist > 1e-9)
-        dropped = int(n_rays - good.sum())
-        vec, dist = vec[good], dist[good]
-        far = dist > max_range
-        ends = o + vec * np.where(far, max_range / np.where(far, dist, 1.0), 1.0)[:, None]
-        is_hit = ~far
+        ends, is_hit = ray_ends(o, vec, np.sqrt(np.einsum("ij,ij->i", vec, vec)), max_range)
+        dropped = n_rays - ends.shape[0]
         if ends.shape[0] == 0:
             return IntegrateStats(n_rays, 0, 0, dropped, 0, 0, 0, _ms(t0))
         touched, changed, visits = self._carve_and_apply(o, ends, is_hit)
+        hits = int(np.count_nonzero(is_hit))
         return IntegrateStats(
             n_rays,
-            int(is_hit.sum()),
-            int(far.sum()),
+            hits,
+            ends.shape[0] - hits,
             dropped,
             touched,
             changed,
@@ -278,8 +282,9 @@ class VoxelMap:
         sets whose bounding box exceeds ``_MAX_SCRATCH_VOXELS`` are split in two (then a
         voxel may be updated once per part)."""
         v = self.voxel
-        lo = np.floor(np.minimum(ends.min(0), o) / v).astype(np.int64) >> 3 << 3
-        hi = (np.floor(np.maximum(ends.max(0), o) / v).astype(np.int64) >> 3 << 3) + BLOCK
+        e_lo, e_hi = bounding_box(ends)
+        lo = np.floor(np.minimum(e_lo, o) / v).astype(np.int64) >> 3 << 3
+        hi = (np.floor(np.maximum(e_hi, o) / v).astype(np.int64) >> 3 << 3) + BLOCK
         nb = tuple(int(s) // BLOCK for s in hi - lo)
         if np.prod(nb) * BLOCK_VOXELS > _MAX_SCRATCH_VOXELS and ends.shape[0] > 1:
             axis = int(np.argmax(hi - lo))
@@ -289,29 +294,28 @@ class VoxelMap:
             a = self._carve_and_apply(o, ends[left], is_hit[left])
             b = self._carve_and_apply(o, ends[~left], is_hit[~left])
             return a[0] + b[0], a[1] + b[1], a[2] + b[2]
-        scratch = np.zeros(nb + (BLOCK_VOXELS,), np.int8)
-        touched = np.zeros(nb, bool)
-        visits = carve_rays(o / v - lo, ends / v - lo, is_hit, scratch, touched)
-        tb = np.argwhere(touched)
+        grid = np.zeros(tuple(int(s) for s in hi - lo), np.int8)
+        visits = carve_rays(o / v - lo, ends / v - lo, is_hit, grid)
+        tb = touched_blocks(grid)
         if not tb.size:
             return 0, 0, visits
-        marks = scratch[tb[:, 0], tb[:, 1], tb[:, 2]]
         slots = self._slots_for(tb + (lo >> 3))
-        own = self._layers[self.source_id]
-        old = own.values[slots]
-        new = np.clip(
-            np.where(old == UNOBSERVED, 0, old).astype(np.int16) + _MARK_TO_Q[marks],
+        own = self._layer_row[self.source_id]
+        diff = apply_marks(
+            grid,
+            tb,
+            slots,
+            self._values[own],
+            _MARK_TO_Q,
             LOG_ODDS_MIN_Q,
             LOG_ODDS_MAX_Q,
-        ).astype(np.int8)
-        new[(marks == 0) & (old == UNOBSERVED)] = UNOBSERVED
-        diff = (new != old).any(1)
+            UNOBSERVED,
+        )
         slots = slots[diff]
         if slots.size:
             self.version += 1
-            own.values[slots] = new[diff]
-            own.src_version[slots] = self.version
-            own.local_version[slots] = self.version
+            self._src_version[own, slots] = self.version
+            self._local_version[own, slots] = self.version
             self._refuse(slots)
         return int(tb.shape[0]), int(slots.size), visits
 
@@ -355,17 +359,20 @@ class VoxelMap:
             keep &= np.all(c * size <= np.asarray(hi, np.float64), 1)
         return slots[keep]
 
-    def _centers_where(self, mask_fn, lo: np.ndarray | None, hi: np.ndarray | None) -> np.ndarray:
+    def _centers_where(
+        self, occupied_only: bool, lo: np.ndarray | None, hi: np.ndarray | None
+    ) -> np.ndarray:
         slots = self._blocks_in(lo, hi)
-        rows, lin = np.nonzero(mask_fn(self._state[slots]))
-        idx = self._coords[slots[rows]] * BLOCK + _LOCAL[lin]
-        keep = np.ones(len(idx), bool)
         i0, i1 = self._index_range(lo, hi)
-        if lo is not None:
-            keep &= np.all(idx >= i0, 1)
-        if hi is not None:
-            keep &= np.all(idx < i1, 1)
-        return (idx[keep] + 0.5) * self.voxel
+        return voxel_centers(
+            self._coords[slots],
+            slots,
+            self._state,
+            occupied_only,
+            _NO_LO if i0 is None else i0,
+            _NO_HI if i1 is None else i1,
+            self.voxel,
+        )
 
     def _index_range(
         self, lo: np.ndarray | None, hi: np.ndarray | None
@@ -383,13 +390,13 @@ class VoxelMap:
         self, lo: np.ndarray | None = None, hi: np.ndarray | None = None
     ) -> np.ndarray:
         """(K, 3) world centres of FREE or OCCUPIED voxels whose centre lies in [lo, hi]."""
-        return self._centers_where(lambda s: s != UNKNOWN, lo, hi)
+        return self._centers_where(False, lo, hi)
 
     def occupied_centers(
         self, lo: np.ndarray | None = None, hi: np.ndarray | None = None
     ) -> np.ndarray:
         """(K, 3) world centres of OCCUPIED voxels whose centre lies in [lo, hi]."""
-        return self._centers_where(lambda s: s == OCCUPIED, lo, hi)
+        return self._centers_where(True, lo, hi)
 
     def dense(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Dense crop of the voxels whose centres lie in [lo, hi] (world metres).
@@ -405,12 +412,7 @@ class VoxelMap:
         out = np.zeros(tuple(int(s) for s in shape), np.int8)
         if out.size:
             slots = self._blocks_in(lo - self.voxel, hi + self.voxel)
-            if slots.size:
-                idx = self._coords[slots][:, None, :] * BLOCK + _LOCAL[None] - i0  # (K,512,3)
-                inside = np.all((idx >= 0) & (idx < shape), 2)
-                rows, lin = np.nonzero(inside)
-                ii = idx[rows, lin]
-                out[ii[:, 0], ii[:, 1], ii[:, 2]] = self._state[slots[rows], lin]
+            dense_crop(self._coords[slots], slots, self._state, i0, out)
         return i0 * self.voxel, out
 
     def changed_blocks_since(self, version: int) -> np.ndarray:
@@ -433,15 +435,15 @@ class VoxelMap:
         """Every layer block (own and relayed peers') that changed here after ``version``."""
         layers = []
         for source in self.sources:
-            layer = self._layers[source]
-            sel = np.flatnonzero(layer.local_version[: self._n] > version)
+            row = self._layer_row[source]
+            sel = np.flatnonzero(self._local_version[row, : self._n] > version)
             if sel.size:
                 layers.append(
                     DeltaLayer(
                         source,
-                        self._coords[sel].copy(),
-                        layer.src_version[sel].copy(),
-                        layer.values[sel].copy(),
+                        self._coords[sel],
+                        self._src_version[row, sel],
+                        self._values[row, sel],
                     )
                 )
         return MapDelta(self.voxel, self.source_id, self.version, layers)
@@ -454,7 +456,7 @@ class VoxelMap:
         size differs."""
         if abs(delta.voxel - self.voxel) > 1e-9:
             raise ValueError(f"map delta voxel {delta.voxel} != map voxel {self.voxel}")
-        updates: list[tuple[_Layer, np.ndarray, np.ndarray, np.ndarray]] = []
+        updates: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
         for dl in delta.layers:
             if dl.source == self.source_id or dl.coords.shape[0] == 0:
                 continue
@@ -462,19 +464,19 @@ class VoxelMap:
             order = np.lexsort((dl.versions, keys))  # per key, the highest version last
             ks = keys[order]
             pick = order[np.r_[ks[1:] != ks[:-1], True]]
-            layer = self._layer(dl.source)  # before allocation, so it grows with the pools
+            row = self._layer(dl.source)  # before allocation, so it grows with the pools
             slots = self._slots_for(dl.coords[pick])
-            newer = dl.versions[pick] > layer.src_version[slots]
+            newer = dl.versions[pick] > self._src_version[row, slots]
             if newer.any():
                 p = pick[newer]
-                updates.append((layer, slots[newer], dl.versions[p], dl.values[p]))
+                updates.append((row, slots[newer], dl.versions[p], dl.values[p]))
         if not updates:
             return 0
         self.version += 1
-        for layer, slots, versions, values in updates:
-            layer.values[slots] = values
-            layer.src_version[slots] = versions
-            layer.local_version[slots] = self.version
+        for row, slots, versions, values in updates:
+            self._values[row, slots] = values
+            self._src_version[row, slots] = versions
+            self._local_version[row, slots] = self.version
         self._refuse(np.unique(np.concatenate([u[1] for u in updates])))
         return sum(int(u[1].size) for u in updates)
 
