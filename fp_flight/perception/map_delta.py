@@ -9,12 +9,14 @@ receiver keeps, per (source, block), the value with the highest source version
 Wire format (little endian)::
 
     b"FPMD" | u16 format | f64 voxel (m) | i32 sender | i64 sender_version | u32 n_layers
-    | u32 crc32(header with this field zeroed, then payload) | u32 len(payload)
+    | u32 crc32(header with this field zeroed, then zstd(payload)) | u32 len(payload)
     | u32 len(zstd(payload)) | zstd(payload)
     payload = for each layer: i32 source | u32 K | K*3 i32 block coords | K i64 versions
               | K*512 i8 quantised log-odds (-128 = never observed by that source)
 
-Any malformed input to :meth:`MapDelta.from_bytes` raises ``ValueError``.
+The CRC covers the compressed bytes, so any flipped bit is caught (a flip in a zstd
+block can leave the decompressed payload intact; format 1 checked the payload and let
+those through). Any malformed input to :meth:`MapDelta.from_bytes` raises ``ValueError``.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ import numpy as np
 import zstandard
 
 MAGIC = b"FPMD"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 BLOCK_VOXELS = 512
 UNOBSERVED = -128  # layer value of a voxel the source never observed
 LOG_ODDS_MIN_Q = -40  # quantised clamping bounds (units of LOG_ODDS_QUANTUM)
@@ -69,7 +71,7 @@ class MapDelta:
         return sum(int(layer.coords.shape[0]) for layer in self.layers)
 
     def to_bytes(self, level: int = 3) -> bytes:
-        """Serialise (zstd level ``level``, CRC-32 of the uncompressed payload)."""
+        """Serialise (zstd level ``level``, CRC-32 of the header and compressed payload)."""
         parts: list[bytes] = []
         for layer in self.layers:
             k = int(layer.coords.shape[0])
@@ -82,7 +84,7 @@ class MapDelta:
         fields = (float(self.voxel), int(self.sender), int(self.sender_version), len(self.layers))
         sizes = (len(payload), len(packed))
         head = _HEADER.pack(MAGIC, FORMAT_VERSION, *fields, 0, *sizes)
-        crc = zlib.crc32(payload, zlib.crc32(head))
+        crc = zlib.crc32(packed, zlib.crc32(head))
         return _HEADER.pack(MAGIC, FORMAT_VERSION, *fields, crc, *sizes) + packed
 
     @classmethod
@@ -105,15 +107,16 @@ class MapDelta:
             raise ValueError("map delta header out of range")
         if len(data) != _HEADER.size + n_packed:
             raise ValueError("map delta length does not match its header")
+        zeroed = _HEADER.pack(*head[:6], 0, n_payload, n_packed)
+        packed = memoryview(data)[_HEADER.size :]
+        if zlib.crc32(packed, zlib.crc32(zeroed)) != crc:
+            raise ValueError("map delta checksum mismatch")
         try:
-            payload = zstandard.ZstdDecompressor().decompress(
-                data[_HEADER.size :], max_output_size=n_payload
-            )
+            payload = zstandard.ZstdDecompressor().decompress(packed, max_output_size=n_payload)
         except zstandard.ZstdError as exc:
             raise ValueError(f"map delta does not decompress: {exc}") from None
-        zeroed = _HEADER.pack(*head[:6], 0, n_payload, n_packed)
-        if len(payload) != n_payload or zlib.crc32(payload, zlib.crc32(zeroed)) != crc:
-            raise ValueError("map delta checksum mismatch")
+        if len(payload) != n_payload:
+            raise ValueError("map delta payload length does not match its header")
         layers = []
         off = 0
         seen: set[int] = set()
