@@ -31,7 +31,6 @@ from threadpoolctl import threadpool_limits
 from fp_flight.agent_log import AgentLog
 from fp_flight.clock import NS_PER_S, Clock
 from fp_flight.comms import PeerKind, TeamComms, agent_status
-from fp_flight.control.dense_mirror import DenseMirror
 from fp_flight.control.limiter import Geofence, SetpointLimiter
 from fp_flight.control.paths import (
     DenseCrop,
@@ -197,9 +196,6 @@ class Agent:
         self.T_body_sensor = mount_transform(mission.sensor.mount_pitch)
         self.map = VoxelMap(voxel=mission.map.voxel, bounds=(lo, hi), source_id=drone_id)
         self.frontiers = FrontierTracker(self.map, (lo, hi))
-        # the planner's crops of the map: the bounds, grown as _snapshot grows them
-        pad = self.clearance + 2 * self.map.voxel
-        self.dense_map = DenseMirror(self.map, lo - pad, hi + pad)
         odometry = OdometryConfig(max_range=mission.sensor.range,
                                   min_range=mission.sensor.min_range,
                                   voxel_size=mission.map.icp_voxel,
@@ -381,7 +377,7 @@ class Agent:
         margin = self.clearance + 2 * self.map.voxel
         lo, hi = np.minimum(lo, position - margin), np.maximum(hi, position + margin)
         return _Snapshot(now, position, frontiers.copy(), directions.copy(),
-                         crop_of(self.dense_map, lo, hi),
+                         crop_of(self.map, lo, hi),
                          np.asarray(self.link.state.velocity, dtype=float).copy(),
                          self._peers(), self._peer_viewpoints())
 
@@ -476,7 +472,7 @@ class Agent:
         if np.linalg.norm(plan.target - self._flying_target) > SAME_TARGET_RADIUS:
             return False
         ahead = remaining_path(self._flying_path, self.position)
-        return not path_blocked(self.dense_map, ahead, self.clearance,
+        return not path_blocked(self.map, ahead, self.clearance,
                                 allow_unknown=self.mission.limits.fly_unknown)
 
     # ---------------------------------------------------------------- control

@@ -92,11 +92,11 @@ class AgentLog:
                                channels={"t": scan.times})
 
     def map_snapshot(self, now: int, agent: Agent) -> None:
-        """Map stats and the voxel grid of the mission bounds, from one dense crop (kept up
-        to date block by block: ``agent.dense_map``, a
-        :class:`~fp_flight.control.dense_mirror.DenseMirror` of ``agent.map``)."""
+        """Map stats and the voxel grid of the mission bounds, from one dense crop (the
+        counts of known and occupied voxels are those of ``known_centers`` /
+        ``occupied_centers`` over the same bounds)."""
         m = agent.map
-        origin, states = agent.dense_map.dense(self.lo, self.hi)
+        origin, states = m.dense(self.lo, self.hi)
         n_known = int(np.count_nonzero(states != UNKNOWN))
         n_occ = int(np.count_nonzero(states == OCCUPIED))
         self.w.message(self.topic("map_stats"), now, messages.map_stats(

@@ -94,13 +94,18 @@ class FrontierTracker:
     def _recompute(self, coords: np.ndarray) -> None:
         m = self.map
         k = coords.shape[0]
-        centre, exists = m.block_states(coords)
+        # the blocks and their 6 face neighbours, each looked up once
+        near = np.concatenate([coords[None], coords[None] + _DIRS[:, None]]).reshape(-1, 3)
+        keys, inv = np.unique(pack_blocks(near), return_inverse=True)
+        states, present = m.block_states(unpack_blocks(keys))
+        inv = inv.reshape(7, k)
+        centre, exists = states[inv[0]], present[inv[0]]
         pad = np.zeros((k, BLOCK + 2, BLOCK + 2, BLOCK + 2), np.int8)  # UNKNOWN
         pad[:, 1:-1, 1:-1, 1:-1] = centre
         inner = slice(1, -1)
         for d, (face_to, face_from) in enumerate(((0, -1), (-1, 0)) * 3):
             axis = d // 2
-            nb, _ = m.block_states(coords + _DIRS[d])
+            nb = states[inv[d + 1]]
             dst = [slice(None), inner, inner, inner]
             src = [slice(None), slice(None), slice(None), slice(None)]
             dst[axis + 1] = face_to
