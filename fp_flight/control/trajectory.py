@@ -47,9 +47,13 @@ class TrajectoryLimits:
 
 
 def _dedupe(path: np.ndarray) -> np.ndarray:
+    """The waypoints without repeats (closer than 1 micrometre to the previous one); the
+    goal stays exactly the last waypoint."""
     keep = np.ones(len(path), dtype=bool)
     keep[1:] = np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-6
-    return path[keep]
+    out = path[keep]
+    out[-1] = path[-1]
+    return out
 
 
 class Trajectory:

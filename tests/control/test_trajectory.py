@@ -128,3 +128,11 @@ def test_replanning_in_flight_continues_without_stopping():
     back = Trajectory.along([[5, 1, 1], [1, 1, 1]], 0, LIM, start_velocity=[1.0, 0, 0])
     assert np.allclose(back.sample(0).velocity, 0)
     assert_within_limits(back)
+
+
+def test_a_last_waypoint_within_a_micrometre_is_still_the_exact_goal():
+    # found by hypothesis: the repeat check dropped the last waypoint instead of the first
+    path = np.array([[0.0, 0.0, 1.0], [0.0, 1.1920929e-07, 1.0]])
+    tr = Trajectory.along(path, 0, LIM)
+    assert np.array_equal(tr.goal, path[-1])
+    assert np.array_equal(tr.sample(tr.end_ns).position, path[-1])
