@@ -103,18 +103,20 @@ def _visible(
     sensors: np.ndarray, headings: np.ndarray, blocks: np.ndarray, sensor: SensorModel
 ) -> np.ndarray:
     """(S, B) bool: block centre within range and FoV of each sensor position (S, 3)."""
-    d = blocks.astype(np.float32)[None, :, :] - sensors.astype(np.float32)[:, None, :]
-    horiz2 = d[..., 0] ** 2 + d[..., 1] ** 2
-    dz = d[..., 2]
-    vis = horiz2 + dz**2 <= sensor.range**2
+    b = blocks.astype(np.float32).T
+    s = sensors.astype(np.float32).T
+    dx, dy, dz = (b[a][None, :] - s[a][:, None] for a in range(3))  # (S, B) each, contiguous
+    horiz2 = dx * dx
+    horiz2 += dy * dy
+    vis = horiz2 + dz * dz <= sensor.range**2
     # elevation atan2(dz, horiz) within [v_min, v_max], without the arctangent
-    horiz = np.sqrt(horiz2)
+    horiz = np.sqrt(horiz2, out=horiz2)
     if sensor.fov_v_min > -90.0:
         vis &= dz >= np.tan(np.radians(sensor.fov_v_min)) * horiz
     if sensor.fov_v_max < 90.0:
         vis &= dz <= np.tan(np.radians(sensor.fov_v_max)) * horiz
     if sensor.fov_h < 360.0:
-        az = np.arctan2(d[..., 1], d[..., 0]) - headings[:, None]
+        az = np.arctan2(dy, dx) - headings[:, None]
         az = (az + np.pi) % (2 * np.pi) - np.pi
         vis &= np.abs(az) <= np.radians(sensor.fov_h) / 2
     return vis

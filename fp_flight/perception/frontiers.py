@@ -119,20 +119,17 @@ class FrontierTracker:
         region = region & inside[:, 2, None, None, :]
         unknown = (pad == UNKNOWN) & region
         free = (centre == FREE) & region[:, 1:-1, 1:-1, 1:-1] & exists[:, None, None, None]
-        shifted = np.stack(
-            [
-                unknown[:, :-2, 1:-1, 1:-1],
-                unknown[:, 2:, 1:-1, 1:-1],
-                unknown[:, 1:-1, :-2, 1:-1],
-                unknown[:, 1:-1, 2:, 1:-1],
-                unknown[:, 1:-1, 1:-1, :-2],
-                unknown[:, 1:-1, 1:-1, 2:],
-            ],
-            -1,
-        )  # (K, 8, 8, 8, 6)
-        front = free & shifted.any(-1)
+        shifted = [  # unknown at the -x, +x, -y, +y, -z, +z neighbour, (K, 8, 8, 8) each
+            unknown[:, :-2, 1:-1, 1:-1],
+            unknown[:, 2:, 1:-1, 1:-1],
+            unknown[:, 1:-1, :-2, 1:-1],
+            unknown[:, 1:-1, 2:, 1:-1],
+            unknown[:, 1:-1, 1:-1, :-2],
+            unknown[:, 1:-1, 1:-1, 2:],
+        ]
+        front = free & np.logical_or.reduce(shifted)
         rows, x, y, z = np.nonzero(front)
-        sh = shifted[rows, x, y, z]  # (F, 6)
+        sh = np.stack([u[rows, x, y, z] for u in shifted], -1)  # (F, 6)
         vec = sh.astype(np.float64) @ _DIRS.astype(np.float64)
         norm = np.linalg.norm(vec, axis=1)
         weak = norm < 1e-9
