@@ -30,6 +30,7 @@ from scipy import ndimage
 from skimage.graph import MCP_Geometric
 
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
+MAX_SHIFTS = 64  # clearance balls up to this many cells are dilated by shifted ORs
 
 
 def _rank(states: np.ndarray) -> np.ndarray:
@@ -50,16 +51,37 @@ def _pool(states: np.ndarray, c: int) -> np.ndarray:
     return _rank(r)
 
 
+def _ball_offsets(cell: float, clearance: float) -> np.ndarray:
+    """(M, 3) integer cell offsets whose centre distance (m) is within ``clearance``."""
+    r = int(np.floor(clearance / cell))
+    k = np.arange(-r, r + 1)
+    d = np.sqrt((k[:, None, None] * cell) ** 2 + (k[None, :, None] * cell) ** 2
+                + (k[None, None, :] * cell) ** 2)
+    return np.argwhere(d <= clearance) - r
+
+
 def traversable_mask(
     states: np.ndarray, voxel: float, clearance: float, allow_unknown: bool = False
 ) -> np.ndarray:
     """Voxels the drone may occupy: FREE (or UNKNOWN if allowed) and > clearance (m) from
-    every OCCUPIED voxel centre."""
+    every OCCUPIED voxel centre. Small clearance balls (at most ``MAX_SHIFTS`` cells, e.g.
+    0.75 m on the 0.4 m search grid) are one shifted OR per ball cell; larger ones a
+    Euclidean distance transform (same voxels either way)."""
     ok = (states == FREE) | ((states == UNKNOWN) if allow_unknown else False)
     occupied = states == OCCUPIED
     if clearance > 0 and occupied.any():
-        dist = ndimage.distance_transform_edt(~occupied, sampling=voxel)
-        ok &= dist > clearance
+        offsets = _ball_offsets(voxel, clearance)
+        if len(offsets) <= MAX_SHIFTS:
+            r = int(np.abs(offsets).max(initial=0))
+            padded = np.pad(occupied, r)
+            X, Y, Z = occupied.shape
+            near = np.zeros_like(occupied)
+            for a, b, c in (offsets + r).tolist():
+                near |= padded[a:a + X, b:b + Y, c:c + Z]
+            ok &= ~near
+        else:
+            dist = ndimage.distance_transform_edt(~occupied, sampling=voxel)
+            ok &= dist > clearance
     return ok
 
 

@@ -4,6 +4,7 @@ import itertools
 
 import numpy as np
 import pytest
+from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
@@ -95,6 +96,23 @@ def test_obstacles_are_inflated_by_the_clearance():
     assert reachable[d_obs > 0.35].all()
     ok = traversable_mask(states, voxel, 0.35)
     assert ok.sum() == (d_obs > 0.35).sum()
+
+
+@pytest.mark.parametrize("voxel,clearance", [(0.4, 0.75), (0.4, 0.55), (0.2, 0.4), (0.2, 0.75),
+                                              (0.3, 0.3), (0.1, 0.35)])
+def test_inflation_equals_the_distance_transform_definition(voxel, clearance):
+    """Shifted ORs (small balls) and the EDT (large ones) give the same voxels: FREE and
+    farther than the clearance from every OCCUPIED centre, walls of the crop not counted."""
+    rng = np.random.default_rng(int(voxel * 100 + clearance * 10))
+    for _ in range(20):
+        shape = tuple(rng.integers(1, 16, 3))
+        states = rng.choice(np.array([UNKNOWN, FREE, OCCUPIED], np.int8), shape,
+                            p=[0.2, 0.72, 0.08])
+        occ = states == OCCUPIED
+        expect = states == FREE
+        if occ.any():
+            expect &= ndimage.distance_transform_edt(~occ, sampling=voxel) > clearance
+        np.testing.assert_array_equal(traversable_mask(states, voxel, clearance), expect)
 
 
 def test_unknown_blocks_unless_allowed():
