@@ -37,8 +37,10 @@ that is the recommended mission setting (see ``HEIGHT_OBSERVABLE_FOV_V``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 import open3d as o3d
 
@@ -101,8 +103,14 @@ class Lidar:
     sweeps: int = 0
     _rng: np.random.Generator = field(init=False, repr=False)
 
+    _j: np.ndarray = field(init=False, repr=False)
+    _times: np.ndarray = field(init=False, repr=False)
+
     def __post_init__(self) -> None:
-        self._rng = np.random.default_rng([self.config.seed, 4])
+        c = self.config
+        self._rng = np.random.default_rng([c.seed, 4])
+        self._j = np.arange(c.points, dtype=np.float64)
+        self._times = self._j / (c.points * c.rate)
 
     @property
     def period(self) -> float:
@@ -123,14 +131,19 @@ class Lidar:
         """Unit ray directions (N, 3) in the sensor frame and fire times (N,) s of one
         sweep (see the module doc)."""
         c = self.config
-        j = np.arange(c.points, dtype=np.float64)
-        az = np.radians(c.fov_h) * (np.mod(j / c.points + sweep * GOLDEN, 1.0) - 0.5)
-        u = np.mod((sweep * c.points + j) * GOLDEN + 0.5 * GOLDEN, 1.0)
         s_lo, s_hi = np.sin(np.radians(c.fov_v))
-        sin_el = s_lo + u * (s_hi - s_lo)
-        cos_el = np.sqrt(1.0 - sin_el * sin_el)
-        d = np.column_stack([cos_el * np.cos(az), cos_el * np.sin(az), sin_el])
-        return d, j / (c.points * c.rate)
+        az, sin_el, cos_el = _angles(
+            self._j,
+            float(c.points),
+            sweep * GOLDEN,
+            float(sweep * c.points),
+            math.radians(c.fov_h),
+            float(s_lo),
+            float(s_hi),
+        )
+        d = np.empty((c.points, 3))
+        _directions(np.cos(az), np.sin(az), sin_el, cos_el, d)
+        return d, self._times.copy()
 
     def scan(
         self, pose_start: np.ndarray, pose_end: np.ndarray | None = None
@@ -146,27 +159,70 @@ class Lidar:
         self.sweeps += 1
         origins, dirs = interpolate_rays(p0, p1, times * c.rate, d)
         rays = np.empty((len(d), 6), np.float32)
-        rays[:, :3] = origins
-        rays[:, 3:] = dirs
+        _pack_rays(origins, dirs, rays)
         hit = self.scene.cast_rays(o3d.core.Tensor(rays), nthreads=c.threads)
         r = hit["t_hit"].numpy().astype(np.float64)
-        fired = np.ones(len(r), bool)
+        returned = np.isfinite(r) & (r <= c.range)
         if c.dropout > 0.0:
             fired = self._rng.random(len(r)) >= c.dropout
-        missed = fired & ~(np.isfinite(r) & (r <= c.range))
-        keep = fired & ~missed
-        miss_d, miss_t = d[missed], times[missed]
-        d, r, times = d[keep], r[keep], times[keep]
+            returned &= fired
+            missed = fired & ~returned
+        else:
+            missed = ~returned
+        idx = np.flatnonzero(returned)  # rays with a return, in firing order
+        r = r[idx]
         if c.noise > 0.0:
             r = r + self._rng.normal(0.0, c.noise, len(r))
-        pts = d * r[:, None]
-        keep = (r >= c.min_range) & (r <= c.range)
+        pts = d[idx] * r[:, None]
+        ok = (r >= c.min_range) & (r <= c.range)
         if c.axis_range is not None:
-            keep &= np.all(np.abs(pts) <= np.asarray(c.axis_range), axis=1)
-        pts, times = pts[keep], times[keep]
-        if c.no_return and len(miss_d):
-            pts = np.vstack([pts, miss_d * (c.range * NO_RETURN_FACTOR)])
-            times = np.concatenate([times, miss_t])
-            order = np.argsort(times, kind="stable")
-            pts, times = pts[order], times[order]
-        return pts.astype(np.float32), times.astype(np.float32)
+            ok &= np.all(np.abs(pts) <= np.asarray(c.axis_range), axis=1)
+        if not (c.no_return and missed.any()):
+            return pts[ok].astype(np.float32), times[idx[ok]].astype(np.float32)
+        # returns and no-return rays, merged in firing order (fire times strictly increase)
+        out = np.zeros((len(d), 3), np.float32)
+        out[idx] = pts
+        out[missed] = d[missed] * (c.range * NO_RETURN_FACTOR)
+        emit = missed.copy()
+        emit[idx[ok]] = True
+        return out[emit], times[emit].astype(np.float32)
+
+
+@numba.njit(cache=True, nogil=True)
+def _angles(
+    j: np.ndarray, points: float, turn: float, first: float, fov_h: float, s_lo: float, s_hi: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Azimuth (rad), sine and cosine of the elevation of the rays ``j`` of one sweep
+    (``turn`` = sweep * phi, ``first`` = sweep * points; see the module doc)."""
+    n = j.shape[0]
+    az, sin_el, cos_el = np.empty(n), np.empty(n), np.empty(n)
+    half = 0.5 * GOLDEN
+    for i in range(n):
+        az[i] = fov_h * (np.fmod(j[i] / points + turn, 1.0) - 0.5)
+        u = np.fmod((first + j[i]) * GOLDEN + half, 1.0)
+        sin_el[i] = s_lo + u * (s_hi - s_lo)
+        cos_el[i] = math.sqrt(1.0 - sin_el[i] * sin_el[i])
+    return az, sin_el, cos_el
+
+
+@numba.njit(cache=True, nogil=True)
+def _directions(
+    cos_az: np.ndarray,
+    sin_az: np.ndarray,
+    sin_el: np.ndarray,
+    cos_el: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    for i in range(cos_az.shape[0]):
+        out[i, 0] = cos_el[i] * cos_az[i]
+        out[i, 1] = cos_el[i] * sin_az[i]
+        out[i, 2] = sin_el[i]
+
+
+@numba.njit(cache=True, nogil=True)
+def _pack_rays(origins: np.ndarray, dirs: np.ndarray, out: np.ndarray) -> None:
+    """Open3D's (N, 6) float32 rays from float64 origins and directions (N, 3)."""
+    for i in range(origins.shape[0]):
+        for a in range(3):
+            out[i, a] = origins[i, a]
+            out[i, 3 + a] = dirs[i, a]

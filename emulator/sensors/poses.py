@@ -7,8 +7,12 @@ in translation and geodesic (slerp) in rotation, vectorised over many times.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from scipy.spatial.transform import Rotation
+
+_EYE3 = np.eye(3)
+_ORTHO_TOL = 1e-4 + 1e-5 * _EYE3  # np.allclose(r @ r.T, I, atol=1e-4), without its overhead
 
 
 def pose_matrix(
@@ -33,7 +37,7 @@ def check_pose(pose: np.ndarray, name: str = "pose") -> np.ndarray:
     if p.shape != (4, 4) or not np.all(np.isfinite(p)):
         raise ValueError(f"{name} must be a finite 4x4 matrix, got shape {p.shape}")
     r = p[:3, :3]
-    if not np.allclose(r @ r.T, np.eye(3), atol=1e-4) or np.linalg.det(r) <= 0:
+    if not np.all(np.abs(r @ r.T - _EYE3) <= _ORTHO_TOL) or np.linalg.det(r) <= 0:
         raise ValueError(f"{name} rotation is not a proper rotation matrix")
     return p
 
@@ -44,18 +48,54 @@ def interpolate_rays(
     """Rays of a moving sensor: for each fraction ``s`` (N,) in [0, 1] of the way from
     ``pose_start`` to ``pose_end``, the interpolated origin (N, 3) and the child-frame
     ``directions`` (N, 3) rotated into the parent frame (N, 3). Rodrigues' formula on
-    the relative rotation, vectorised (scipy's per-time rotation objects are ~10x slower).
+    the relative rotation, one compiled pass over the rays (scipy's per-time rotation
+    objects are ~10x slower); trigonometry and the 3x3 products stay in numpy.
     """
-    s = np.asarray(s, dtype=np.float64)
+    s = np.ascontiguousarray(s, dtype=np.float64)
     t0, t1 = pose_start[:3, 3], pose_end[:3, 3]
-    origins = t0[None] + s[:, None] * (t1 - t0)[None]
     r0 = pose_start[:3, :3]
     omega = Rotation.from_matrix(r0.T @ pose_end[:3, :3]).as_rotvec()
     angle = float(np.linalg.norm(omega))
-    v = np.asarray(directions, dtype=np.float64)
+    v = np.ascontiguousarray(directions, dtype=np.float64)
+    origins = np.empty((s.shape[0], 3))
     if angle > 1e-12:
         k = omega / angle
         phi = s * angle
-        c, sn = np.cos(phi)[:, None], np.sin(phi)[:, None]
-        v = v * c + np.cross(k[None], v) * sn + np.outer(v @ k, k) * (1.0 - c)
+        rotated = np.empty_like(v)
+        _rodrigues(s, t0, t1 - t0, v, k, v @ k, np.cos(phi), np.sin(phi), origins, rotated)
+        v = rotated
+    else:
+        _lerp(s, t0, t1 - t0, origins)
     return origins, v @ r0.T
+
+
+@numba.njit(cache=True, nogil=True)
+def _lerp(s: np.ndarray, t0: np.ndarray, dt: np.ndarray, out: np.ndarray) -> None:
+    for i in range(s.shape[0]):
+        for a in range(3):
+            out[i, a] = t0[a] + s[i] * dt[a]
+
+
+@numba.njit(cache=True, nogil=True)
+def _rodrigues(
+    s: np.ndarray,
+    t0: np.ndarray,
+    dt: np.ndarray,
+    v: np.ndarray,
+    k: np.ndarray,
+    kv: np.ndarray,
+    c: np.ndarray,
+    sn: np.ndarray,
+    origins: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """origins = t0 + s dt; out = v cos + (k x v) sin + (k . v) k (1 - cos), per ray."""
+    k0, k1, k2 = k[0], k[1], k[2]
+    for i in range(v.shape[0]):
+        for a in range(3):
+            origins[i, a] = t0[a] + s[i] * dt[a]
+        v0, v1, v2 = v[i, 0], v[i, 1], v[i, 2]
+        ci, si, oc, w = c[i], sn[i], 1.0 - c[i], kv[i]
+        out[i, 0] = (v0 * ci + (k1 * v2 - k2 * v1) * si) + (w * k0) * oc
+        out[i, 1] = (v1 * ci + (k2 * v0 - k0 * v2) * si) + (w * k1) * oc
+        out[i, 2] = (v2 * ci + (k0 * v1 - k1 * v0) * si) + (w * k2) * oc

@@ -169,3 +169,57 @@ def test_no_return_rays_are_reported_beyond_range(pole: World) -> None:
     assert len(pts) == 5000  # every ray reports: a hit on the pole or a no-return
     assert 0 < np.count_nonzero(~far) < 500 and np.all(r[~far] <= cfg.range)
     assert np.all(np.diff(times) >= 0) and np.all(np.isfinite(pts))
+
+
+def _reference_scan(lidar: Lidar, sweep: int, p0: np.ndarray, p1: np.ndarray, rng):
+    """The sweep written as plain numpy (pattern formulas of the module doc, per-ray slerp
+    with scipy, sort of returns and no-return rays by fire time)."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    c = lidar.config
+    j = np.arange(c.points, dtype=np.float64)
+    az = np.radians(c.fov_h) * (np.mod(j / c.points + sweep * 0.6180339887498949, 1.0) - 0.5)
+    u = np.mod((sweep * c.points + j) * 0.6180339887498949 + 0.5 * 0.6180339887498949, 1.0)
+    s_lo, s_hi = np.sin(np.radians(c.fov_v))
+    sin_el = s_lo + u * (s_hi - s_lo)
+    cos_el = np.sqrt(1.0 - sin_el * sin_el)
+    d = np.column_stack([cos_el * np.cos(az), cos_el * np.sin(az), sin_el])
+    times = j / (c.points * c.rate)
+    s = times * c.rate
+    rot = Slerp([0, 1], Rotation.from_matrix([p0[:3, :3], p1[:3, :3]]))(s)
+    origins = p0[:3, 3] + s[:, None] * (p1[:3, 3] - p0[:3, 3])
+    rays = np.hstack([origins, rot.apply(d)]).astype(np.float32)
+    r = lidar.scene.cast_rays(o3d_tensor(rays))["t_hit"].numpy().astype(np.float64)
+    fired = rng.random(len(r)) >= c.dropout
+    missed = fired & ~(np.isfinite(r) & (r <= c.range))
+    keep = fired & ~missed
+    rk = r[keep] + rng.normal(0.0, c.noise, keep.sum())
+    pts = d[keep] * rk[:, None]
+    ok = (rk >= c.min_range) & (rk <= c.range) & np.all(np.abs(pts) <= c.axis_range, axis=1)
+    all_pts = np.vstack([pts[ok], d[missed] * (2.0 * c.range)])
+    all_t = np.concatenate([times[keep][ok], times[missed]])
+    order = np.argsort(all_t, kind="stable")
+    return all_pts[order].astype(np.float32), all_t[order].astype(np.float32)
+
+
+def o3d_tensor(a: np.ndarray):
+    import open3d as o3d
+
+    return o3d.core.Tensor(a)
+
+
+def test_scan_matches_a_plain_numpy_reference(hall: World) -> None:
+    """Moving, turning sensor with dropout, noise, an axis limit and no-return rays: the
+    compiled pattern / interpolation / merge give the reference's points and times."""
+    cfg = LidarConfig(points=4000, range=8.0, dropout=0.1, noise=0.02, no_return=True,
+                      axis_range=(6.0, 6.0, 3.0), seed=9)
+    lidar = Lidar(cfg, hall.scene)
+    p0 = lidar.sensor_pose(pose_matrix(3.0, 4.0, 1.5, yaw=0.2))
+    p1 = lidar.sensor_pose(pose_matrix(3.1, 4.05, 1.52, yaw=0.35))
+    lidar.sweeps = 5
+    pts, times = lidar.scan(p0, p1)
+    ref_pts, ref_t = _reference_scan(lidar, 5, p0, p1, np.random.default_rng([cfg.seed, 4]))
+    assert len(pts) == len(ref_pts) and len(pts) > 1000
+    assert np.array_equal(times, ref_t)
+    np.testing.assert_allclose(pts, ref_pts, atol=1e-5)
+    assert np.any(np.linalg.norm(pts, axis=1) > cfg.range)  # no-return rays are in
