@@ -52,6 +52,11 @@ class GroundTruth:
         return (self.grid != UNOBSERVABLE).reshape(-1)
 
     @cached_property
+    def _seen(self) -> np.ndarray:
+        """Scratch of :meth:`coverage` (one flag per grid voxel), reused between calls."""
+        return np.zeros(self.grid.size, bool)
+
+    @cached_property
     def observable_count(self) -> int:
         """Voxels that are free or occupied (the denominator of coverage)."""
         return int(np.count_nonzero(self._observable))
@@ -92,9 +97,41 @@ class GroundTruth:
             return 0.0
         ijk = idx[inside]
         _, ny, nz = self.grid.shape
-        seen = np.zeros(self.grid.size, bool)
-        seen[(ijk[:, 0] * ny + ijk[:, 1]) * nz + ijk[:, 2]] = True
-        return float(np.count_nonzero(seen & self._observable)) / float(total)
+        lin = (ijk[:, 0] * ny + ijk[:, 1]) * nz + ijk[:, 2]
+        seen = self._seen
+        seen[lin] = self._observable[lin]
+        count = np.count_nonzero(seen)  # each voxel once, however often it is listed
+        seen[lin] = False
+        return float(count) / float(total)
+
+    def aligned(self, known: np.ndarray, first_index: np.ndarray) -> np.ndarray:
+        """A dense bool grid ``known`` (X, Y, Z) whose voxel (0, 0, 0) is world voxel
+        ``first_index`` (3,) (e.g. a voxel map's dense crop ``!= UNKNOWN``), cropped and
+        padded with False onto this grid's shape and lattice (same voxel size)."""
+        known = np.asarray(known, bool)
+        if known.ndim != 3:
+            raise ValueError(f"known must be an (X, Y, Z) grid, got shape {known.shape}")
+        off = np.asarray(first_index, np.int64).reshape(3) - self.origin_index
+        src = tuple(
+            slice(max(0, -o), max(0, min(n, g - o)))
+            for o, n, g in zip(off, known.shape, self.grid.shape, strict=True)
+        )
+        dst = tuple(slice(s.start + o, s.stop + o) for s, o in zip(src, off, strict=True))
+        out = np.zeros(self.grid.shape, bool)
+        out[dst] = known[src]
+        return out
+
+    def coverage_of_mask(self, mask: np.ndarray) -> float:
+        """Fraction of observable voxels flagged in ``mask`` (this grid's shape, bool), e.g.
+        the union over drones of :meth:`aligned` maps: the dense-grid form of
+        :meth:`coverage`, without per-voxel coordinates."""
+        total = self.observable_count
+        if mask.shape != self.grid.shape:
+            raise ValueError(f"mask shape {mask.shape} != ground-truth grid {self.grid.shape}")
+        if total == 0:
+            return 0.0
+        observed = np.count_nonzero(mask.reshape(-1) & self._observable)
+        return float(observed) / float(total)
 
     def centers(self, state: np.int8) -> np.ndarray:
         """World centres (M, 3) float64 of the voxels in ``state``."""
@@ -136,9 +173,9 @@ def build_ground_truth(
         c = ((ijk[s : s + _CHUNK] + first + 0.5) * voxel).astype(np.float32)
         q = scene.compute_closest_points(o3d.core.Tensor(c))["points"].numpy()
         d = (c - q).astype(np.float64)
-        occupied[s : s + _CHUNK] = np.sum(d * d, axis=1) <= 0.5 * voxel * np.sum(
-            np.abs(d), axis=1
-        ) + 1e-12
+        occupied[s : s + _CHUNK] = (
+            np.sum(d * d, axis=1) <= 0.5 * voxel * np.sum(np.abs(d), axis=1) + 1e-12
+        )
     occupied = occupied.reshape(tuple(shape))
     labels, n = ndimage.label(~occupied)
     grid = np.full(tuple(shape), UNOBSERVABLE, np.int8)

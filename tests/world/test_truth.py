@@ -74,3 +74,26 @@ def test_ground_truth_is_cached_per_voxel() -> None:
     assert h.ground_truth(0.5) is not a
     with pytest.raises(ValueError):
         h.ground_truth(0.0)
+
+
+def test_dense_grid_coverage_equals_centre_coverage_for_offset_crops(forest: World) -> None:
+    """aligned + coverage_of_mask (what the lockstep harness logs) give exactly the
+    coverage of the same voxels listed as centres, for crops sticking out of the grid on
+    any side; coverage's reused scratch leaves no trace between calls."""
+    truth = forest.ground_truth(0.2)
+    rng = np.random.default_rng(5)
+    for first in ([-7, 3, 0], [40, -5, 4], [0, 0, 2], [95, 95, 9], [300, 0, 0]):
+        first = np.array(first)
+        known = rng.random((30, 120, 12)) < 0.4
+        ijk = np.argwhere(known)
+        centres = (ijk + first + 0.5) * 0.2
+        mask = truth.aligned(known, first)
+        assert mask.shape == truth.grid.shape
+        want = truth.coverage(centres)
+        assert truth.coverage_of_mask(mask) == want
+        assert truth.coverage(centres) == want
+    assert truth.coverage_of_mask(np.zeros(truth.grid.shape, bool)) == 0.0
+    with pytest.raises(ValueError, match="shape"):
+        truth.coverage_of_mask(np.zeros((3, 3, 3), bool))
+    with pytest.raises(ValueError, match="grid"):
+        truth.aligned(np.zeros((3, 3), bool), np.zeros(3))
