@@ -15,7 +15,6 @@ clock (ns since mission start), ``sequence`` counts the sender's datagrams from 
 from __future__ import annotations
 
 import enum
-import hashlib
 import hmac
 import struct
 from dataclasses import dataclass
@@ -72,12 +71,17 @@ def team_key_bytes(team_key: bytes | str) -> bytes:
     return key
 
 
+def _tag(key: bytes, body: bytes) -> bytes:
+    """Truncated HMAC-SHA256 of ``body`` (the one-shot C path of ``hmac.digest``)."""
+    return hmac.digest(key, body, "sha256")[:TAG_BYTES]
+
+
 def seal(key: bytes, type_: int, sender: int, seq: int, stamp_ns: int, payload: bytes) -> bytes:
     """Header + payload + truncated HMAC tag."""
     head = HEADER.pack(MAGIC, WIRE_VERSION, int(type_), int(sender), int(seq), int(stamp_ns),
                        len(payload))
     body = head + payload
-    return body + hmac.new(key, body, hashlib.sha256).digest()[:TAG_BYTES]
+    return body + _tag(key, body)
 
 
 def open_datagram(key: bytes, data: bytes) -> Datagram | DropReason:
@@ -92,7 +96,7 @@ def open_datagram(key: bytes, data: bytes) -> Datagram | DropReason:
     if length != len(data) - OVERHEAD:
         return DropReason.BAD_LENGTH
     body = data[:-TAG_BYTES]
-    tag = hmac.new(key, body, hashlib.sha256).digest()[:TAG_BYTES]
+    tag = _tag(key, body)
     if not hmac.compare_digest(tag, data[-TAG_BYTES:]):
         return DropReason.BAD_HMAC
     try:
