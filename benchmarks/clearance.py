@@ -122,8 +122,11 @@ def path_truth_clearance(scene, path: np.ndarray) -> float:
     return float(surface_distance(scene, np.vstack(seg)).min())
 
 
-def run_one(mission: Mission, out_dir: Path, near_map: float) -> tuple[RunResult, dict]:
-    """Step one mission to its end, recording every drone's clearance every tick."""
+def run_one(mission: Mission, out_dir: Path, near_map: float,
+            every_s: float = 60.0) -> tuple[RunResult, dict]:
+    """Step one mission to its end, recording every drone's clearance every tick; a line
+    of progress every ``every_s`` sim seconds. Ctrl-C (SIGINT) ends the run early and
+    still reports and saves it."""
     with tempfile.TemporaryDirectory() as tmp:
         ls = Lockstep(mission, Path(tmp))
         scene = ls.world.obstacle_scene
@@ -133,10 +136,18 @@ def run_one(mission: Mission, out_dir: Path, near_map: float) -> tuple[RunResult
         reason = None
         wall0 = time.perf_counter()
         crashed: int | None = None
+        next_note = every_s
         try:
             while reason is None:
-                reason = ls.step()
+                try:
+                    reason = ls.step()
+                except KeyboardInterrupt:
+                    reason = "interrupted"
+                    break
                 now = ls.clock.now_ns() / NS
+                if now >= next_note:
+                    next_note += every_s
+                    _progress(mission, now, series)
                 air = [d for d in ls.active if not d.vehicle.truth.landed]
                 if not air:
                     continue
@@ -176,6 +187,18 @@ def run_one(mission: Mission, out_dir: Path, near_map: float) -> tuple[RunResult
     allrows = np.vstack([a for a in arrays.values() if len(a)] or [np.zeros((0, len(Series.COLS)))])
     res = _result(mission, reason or "interrupted", summary.coverage, allrows, wall, radius)
     return res, crash_info
+
+
+def _progress(mission: Mission, now: float, series: dict[int, Series]) -> None:
+    c = Series.COLS.index
+    parts = []
+    for i, s in series.items():
+        a = s.array()
+        if len(a):
+            parts.append(f"uav{i} min clearance {a[:, c('clear')].min():.3f} m, drift now "
+                         f"{a[-1, c('drift')]:.3f} (max {np.nanmax(a[:, c('drift')]):.3f}) m")
+    print(f"  [{mission.name} {mission.planner.kind} fp={mission.planner.fp} seed="
+          f"{mission.seed}] {now:.0f} s: " + "; ".join(parts), flush=True)
 
 
 def _drift(agent, hist: deque) -> float:
@@ -265,6 +288,7 @@ def main() -> None:
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--out", default="logs/clearance")
+    ap.add_argument("--every", type=float, default=60.0, help="progress line period, sim s")
     ap.add_argument("--near-map", type=float, default=1.0,
                     help="record the map's clearance when the true one is below this, m")
     args = ap.parse_args()
@@ -272,7 +296,7 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     for seed in args.seeds:
         mission = load_mission(args.mission, [*args.overrides, f"seed={seed}"])
-        res, crash = run_one(mission, out, args.near_map)
+        res, crash = run_one(mission, out, args.near_map, args.every)
         _print_run(res, crash, mission.team.drone_radius)
         with (out / "runs.jsonl").open("a") as f:
             f.write(json.dumps({**asdict(res), "overrides": args.overrides,
