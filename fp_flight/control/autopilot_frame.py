@@ -16,6 +16,12 @@ setpoints. The applied offset slews towards the measured one at no more than ``m
 (m/s), so a correction never makes a setpoint jump; the limiter downstream still bounds every
 step. A translation is enough: what matters near an obstacle is the error where the drone is.
 
+Only the horizontal part is applied by default (``vertical=False``): the autopilot's height
+(barometer, rangefinder; truth in the emulator) is the better reference for the flight band,
+and KISS-ICP drifts fastest in z under a pitched LiDAR among vertical trunks (0.3 m in 40 s
+measured in the 20 m CI forest), which would otherwise carry the drone out of the band. Trunks
+are vertical: their clearance is horizontal.
+
 Thread-safe: the control loop records and converts, the perception thread observes.
 """
 
@@ -37,14 +43,16 @@ class AutopilotFrame:
 
     ``horizon_s``: how much autopilot history is kept (s; longer than the scan latency);
     ``max_rate``: fastest change of the applied offset (m/s); ``max_offset``: a measured
-    gap larger than this (m) is taken for a glitch and ignored (counted in ``rejected``).
+    gap larger than this (m) is taken for a glitch and ignored (counted in ``rejected``);
+    ``vertical``: also apply the z offset (see the module doc).
     """
 
     def __init__(self, horizon_s: float = 1.0, max_rate: float = 0.1,
-                 max_offset: float = 5.0) -> None:
+                 max_offset: float = 5.0, vertical: bool = False) -> None:
         self.horizon_ns = int(horizon_s * NS_PER_S)
         self.max_rate = float(max_rate)
         self.max_offset = float(max_offset)
+        self._axes = np.array([1.0, 1.0, 1.0 if vertical else 0.0])
         self.rejected = 0
         self._times: deque[int] = deque()
         self._positions: deque[np.ndarray] = deque()
@@ -55,7 +63,7 @@ class AutopilotFrame:
 
     @property
     def target(self) -> np.ndarray:
-        """The latest measured autopilot-minus-map offset (m)."""
+        """The latest measured autopilot-minus-map offset (m), on the applied axes."""
         with self._lock:
             return self._target.copy()
 
@@ -85,7 +93,7 @@ class AutopilotFrame:
             ap = self._autopilot_at(int(stamp_ns))
             if ap is None:
                 return False
-            gap = ap - m
+            gap = (ap - m) * self._axes
             if float(np.linalg.norm(gap)) > self.max_offset:
                 self.rejected += 1
                 return False

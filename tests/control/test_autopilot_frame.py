@@ -86,6 +86,15 @@ def test_no_drift_no_change():
     assert np.allclose(sp.position, [3.0, 4.0, 1.0]) and sp.yaw_deg == 10.0
 
 
+def test_height_is_left_to_the_autopilot_unless_vertical():
+    for vertical, want in ((False, [0.3, 0.0, 0.0]), (True, [0.3, 0.0, -0.4])):
+        frame = AutopilotFrame(vertical=vertical)
+        for t in range(0, NS, TICK):
+            frame.record(t, np.array([1.3, 0.0, 1.0]))
+        assert frame.observe(NS // 2, np.array([1.0, 0.0, 1.4]))  # odometry 0.4 m high
+        assert np.allclose(frame.target, want)
+
+
 def test_offset_slews_at_the_rate_limit_and_never_jumps():
     frame = AutopilotFrame(max_rate=0.1)
     assert np.allclose(frame.offset(0), 0.0)
