@@ -30,6 +30,7 @@ from fp_flight.agent import Agent, pose_matrix
 from fp_flight.comms import comms_for_mission
 from fp_flight.logging import LogWriter, mission_message, run_metadata, topics, yaw_quat
 from fp_flight.mission import Mission, StartPose, load_mission
+from fp_flight.perception import UNKNOWN
 from fp_flight.perception.scan import Scan
 from fp_flight.perception.scan_source import QueueScanSource
 from fp_flight.vehicle import LinkConfig, PipeTransport, VehicleLink
@@ -281,8 +282,10 @@ def run_mission(mission: Mission, out_dir: Path, progress: bool = True,
 
 
 def _log_truth(log: LogWriter, now: int, drones: list[_Drone], truth: GroundTruth) -> float:
-    """Log ground-truth poses, autopilot events and coverage; return the team's coverage."""
-    per = []
+    """Log ground-truth poses, autopilot events and coverage; return the team's coverage.
+    Coverage from each map's dense crop of its bounds (known = not UNKNOWN), aligned to the
+    ground-truth grid: no per-voxel coordinates."""
+    known = []
     for d in drones:
         for ev in d.vehicle.pop_events():
             level = "error" if ev.kind in ("crash", "failsafe", "error", "battery") else "info"
@@ -290,10 +293,12 @@ def _log_truth(log: LogWriter, now: int, drones: list[_Drone], truth: GroundTrut
         t = d.vehicle.truth
         log.pose(topics.truth_pose(d.id), now, t.position_enu,
                  yaw_quat(np.radians(t.yaw_deg)))
-        per.append(d.agent.map.known_centers(*d.agent.bounds))
-    team = float(truth.coverage(np.concatenate(per)))
-    log.message(topics.TRUTH_COVERAGE, now, {
-        "team": team, "per_drone": [float(truth.coverage(k)) for k in per]})
+        m = d.agent.map
+        corner, states = m.dense(*d.agent.bounds)
+        known.append(truth.aligned(states != UNKNOWN, np.round(corner / m.voxel)))
+    per = [truth.coverage_of_mask(k) for k in known]
+    team = truth.coverage_of_mask(np.logical_or.reduce(known)) if known else 0.0
+    log.message(topics.TRUTH_COVERAGE, now, {"team": team, "per_drone": per})
     return team
 
 
