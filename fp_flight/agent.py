@@ -79,6 +79,11 @@ SAME_TARGET_RADIUS = 0.3
 PEER_TARGET_RADIUS = 2.0
 """Viewpoints within this distance (m) of a live peer's target are left to that peer."""
 COMMS_LOG_PERIOD_NS = NS_PER_S
+BRAKE_TURN_DEG = 30.0
+"""A new path turning more than this (deg) from the drone's velocity starts with a
+braking run (see ``Agent._brake_first``)."""
+BRAKE_MIN_SPEED = 0.2
+"""Below this speed (m/s) a new path starts without a braking run."""
 SEPARATION_LEAD_S = 0.5
 """A separation correction (m/s) also moves the position setpoint this far ahead (s), so
 the autopilot's position loop does not pull the drone back towards the peer."""
@@ -102,10 +107,19 @@ def mount_transform(mount_pitch_deg: float) -> np.ndarray:
     return pose_matrix(np.zeros(3), 0.0, mount_pitch_deg)
 
 
-def _targets_of(peers: list[PeerInfo]) -> np.ndarray:
-    """(K, 3) the current targets of the live peers."""
-    t = [p.target for p in peers if p.alive and p.target is not None]
+def _targets_of(peers: list[PeerInfo], position: np.ndarray, drone_id: int) -> np.ndarray:
+    """(K, 3) the current targets of the live peers that have the better claim on them: a
+    peer closer to its target than this drone (at ``position``), or as close with a lower
+    id. Leaving every peer's target to the peer made two drones that picked the same
+    target both drop it, then both pick the same next one, round after round."""
+    t = [p.target for p in peers if p.alive and p.target is not None
+         and _claim(p.position, p.target, p.id) < _claim(position, p.target, drone_id)]
     return np.asarray(t, float).reshape(-1, 3)
+
+
+def _claim(position: np.ndarray, target: np.ndarray, drone_id: int) -> tuple[float, int]:
+    """Who has the better claim on a target: the nearer drone (to 0.1 m), then the lower id."""
+    return round(float(np.linalg.norm(np.subtract(target, position))) / 0.1), drone_id
 
 
 @dataclass
@@ -121,6 +135,7 @@ class AgentStatus:
     exploring_done: bool = False
     scans: int = 0
     odometry_failures: int = 0
+    separation_held: int = 0  # control ticks a separation push was dropped near obstacles
     plans: int = 0
     plan_latency_ms: list[float] = field(default_factory=list)
     fp_latency_ms: list[float] = field(default_factory=list)
@@ -236,6 +251,7 @@ class Agent:
         self._stop = threading.Event()
         self.comms: TeamComms | None = None
         self._peer_positions = np.zeros((0, 3))
+        self._crop: DenseCrop | None = None  # the last plan's map crop, for the control loop
         self._next_comms_log = 0
 
     def attach_comms(self, comms: TeamComms) -> None:
@@ -258,8 +274,9 @@ class Agent:
                 self._worker.start()
         self._track_distance()
         if self.autopilot_poses is not None and self.link.state.connected:
-            st = self.link.state
+            st = self.link.state  # the map is in the autopilot's frame: its pose is ours
             self.autopilot_poses.add(now, st.position, st.yaw_deg)
+            self._pose = pose_matrix(st.position, st.yaw_deg)
         ready = self.link.phase == Phase.READY
         if ready and not self._was_ready:
             st = self.link.state
@@ -287,7 +304,9 @@ class Agent:
         if not ready or now < self._next_plan_ns:
             return bool(scans)
         self._next_plan_ns = now + int(self.mission.planner.replan_period * NS_PER_S)
-        self._adopt(self._compute_plan(self._snapshot(now)))
+        snap = self._snapshot(now)
+        self._adopt(self._compute_plan(snap))
+        self._crop = snap.crop  # replaced whole, never mutated: the control loop reads it
         return True
 
     def _work(self) -> None:
@@ -330,7 +349,8 @@ class Agent:
             if self.log is not None:
                 self.log.event(scan.stamp_ns, "warning", f"odometry rejected a scan: {res.reason}")
             return
-        self._pose = res.pose_world @ np.linalg.inv(self.T_body_sensor)
+        if self.autopilot_poses is None:  # else the pose is the autopilot's, every tick
+            self._pose = res.pose_world @ np.linalg.inv(self.T_body_sensor)
         self.map.integrate(res.origin_world, res.points_world, self.mission.sensor.range)
         self.status.position = self.position
         fwd = self._pose[:3, 0]
@@ -402,7 +422,8 @@ class Agent:
         if mp.fp:
             priorities = self.prioritizer.prioritize(vps.positions, g.gains, snap.position)
         excluded = (near_any(vps.positions, self.visited, VISITED_RADIUS)
-                    | near_any(vps.positions, _targets_of(snap.peers), PEER_TARGET_RADIUS))
+                    | near_any(vps.positions, _targets_of(snap.peers, snap.position, self.id),
+                               PEER_TARGET_RADIUS))
         current = self._plan.target if self._plan is not None else None
         choice = self.planner.choose(PlanningContext(
             self.id, snap.position, snap.velocity, vps.positions, vps.yaws, g.gains,
@@ -455,6 +476,9 @@ class Agent:
         start_v = None if last is None else np.asarray(last.velocity)
         path = plan.path.copy()
         path[0] = self.position  # the drone moved while the plan was computed
+        path = self._brake_first(path, start_v)
+        if path is None:  # turning now would overshoot into an obstacle: fly on for now
+            return
         self._trajectory = Trajectory.along(
             path, start_time_ns=now, limits=self.mission.limits,
             start_yaw_deg=self.status.yaw_deg, end_yaw_deg=plan.target_yaw_deg,
@@ -462,6 +486,52 @@ class Agent:
         )
         self._flying_path = path
         self._flying_target = plan.target.copy()
+
+    def _separated(self, sp: Setpoint, dv: np.ndarray) -> Setpoint:
+        """``sp`` pushed by the separation velocity ``dv`` (m/s) where the push keeps the
+        setpoint clear of obstacles in the last plan's map (at the drone's radius plus one
+        voxel): the whole push, else its part along the trajectory (yield or go ahead on a
+        path already cleared), else none. Peers pushed drones into trunks."""
+        crop = self._crop
+        v = np.asarray(sp.velocity, dtype=float)
+        speed = float(np.linalg.norm(v))
+        along = (dv @ v) / speed**2 * v if speed > 0.05 else np.zeros(3)
+        tight = self.mission.team.drone_radius + self.map.voxel
+        for push in (dv, along):
+            if not np.any(push):
+                continue
+            pos = sp.position + push * SEPARATION_LEAD_S
+            if crop is None or not path_blocked(crop, np.vstack([self.position, pos]), tight,
+                                                self.mission.limits.fly_unknown, 0.0):
+                return Setpoint(sp.t_ns, pos, v + push, sp.yaw_deg)
+        self.status.separation_held += 1
+        return sp
+
+    def _brake_first(self, path: np.ndarray, velocity: np.ndarray | None) -> np.ndarray | None:
+        """``path`` (from the drone's position) preceded, when it turns away from the
+        drone's velocity (m/s) by more than ``BRAKE_TURN_DEG``, by the point where the drone
+        stops if it brakes at a_max straight on: a new trajectory only keeps the velocity
+        along its first segment, and the drone's momentum across it carried it up to
+        v^2 / 2 a_max off the path, into trunks the path cleared. None when that braking
+        run, or the way back from it, is blocked (checked at the drone's radius plus one
+        voxel) while the current trajectory is still flyable: keep flying that one."""
+        speed = 0.0 if velocity is None else float(np.linalg.norm(velocity))
+        if speed < BRAKE_MIN_SPEED or len(path) < 2:
+            return path
+        first = path[1] - path[0]
+        if first @ velocity >= speed * np.linalg.norm(first) * math.cos(
+                math.radians(BRAKE_TURN_DEG)):
+            return path
+        stop = path[0] + velocity * speed / (2 * self.mission.limits.a_max)
+        tight = self.mission.team.drone_radius + self.map.voxel
+        fly_unknown = self.mission.limits.fly_unknown
+        if path_blocked(self.map, np.vstack([path[0], stop]), tight, fly_unknown, 0.0):
+            flyable = self._trajectory is not None and not self._trajectory.done(
+                self.clock.now_ns())
+            return None if flyable else path
+        back = [] if not path_blocked(self.map, np.vstack([stop, path[1]]), tight,
+                                      fly_unknown, 0.0) else [path[0]]
+        return np.vstack([path[0], stop, *back, path[1:]])
 
     def _keep_flying(self, plan: Plan, now: int) -> bool:
         """Keep the trajectory being flown when the plan keeps its target and the rest of
@@ -493,8 +563,7 @@ class Agent:
             dv = separation_velocity(self.position, sp.velocity, near,
                                      self.mission.limits.min_separation)
             if np.any(dv):
-                sp = Setpoint(sp.t_ns, sp.position + dv * SEPARATION_LEAD_S,
-                              sp.velocity + dv, sp.yaw_deg)
+                sp = self._separated(sp, dv)
         previous = self.limiter.last
         out = self.limiter.apply(sp)
         v = np.asarray(out.velocity, dtype=float)
