@@ -1,6 +1,7 @@
 """Latency of Frontier Prioritization: one ``prioritize`` call and the information gain.
 
     .venv/bin/python benchmarks/fp_latency.py [--reps 30] [--paper-budget 20] [--quick]
+        [--gain-only]
 
 Part 1, one table: median / p95 / first (cold) call of ``FrontierPrioritizer.prioritize`` for
 N = 50 ... 5000 viewpoints in a few blobs, for the DP-GMM paper setting (N // 2 bound, cold
@@ -12,8 +13,11 @@ appears. The paper setting runs until ``--paper-budget`` seconds per N are spent
 one call): at N = 5000 that is one cold fit. The fast setting and K-means take turns call
 by call, so the load of a busy machine hits them alike. All fits run on one thread.
 
-Part 2: routed information gain for N = 500 viewpoints on a synthetic, partially explored
-50 m x 50 m x 2 m forest (0.2 m voxels): the one Dijkstra (0.4 m blocks) plus the gains.
+Part 2 (alone with ``--gain-only``): routed information gain for N = 500 viewpoints on a
+synthetic, partially explored 50 m x 50 m x 2 m forest (0.2 m voxels): the one Dijkstra
+(0.4 m blocks) plus the gains, and the stages inside them (pooling, obstacle inflation by
+the 0.75 m clearance of the table-1 missions, unknown blocks, visibility), in CPU ms
+(process time: a busy shared machine inflates wall time, not this).
 
 Targets (fast setting, one core): <= 25 ms at N = 500, <= 150 ms at N = 5000, <= 2x K-means;
 gain at N = 500 <= 50 ms.
@@ -23,13 +27,14 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from fp_flight.control.search import CostField
+from fp_flight.control.search import CostField, _pool, traversable_mask
 from fp_flight.fp import FrontierPrioritizer
-from fp_flight.fp.gain import SensorModel, gain_in_crop
+from fp_flight.fp.gain import SensorModel, _visible, gain_in_crop, unknown_blocks
 from fp_flight.fp.synthetic import partial_forest, simple_frontiers
 from fp_flight.fp.viewpoints import viewpoints_in_crop
 
@@ -106,36 +111,51 @@ def prioritize_table(sizes: list[int], reps: int, paper_budget: float) -> None:
               flush=True)
 
 
+def _cpu_ms(fn: Callable[[], object], reps: int) -> tuple[float, object]:
+    """Median CPU ms of ``reps`` calls of ``fn`` and its last result."""
+    ts, out = [], None
+    for _ in range(reps):
+        t = time.process_time()
+        out = fn()
+        ts.append((time.process_time() - t) * 1e3)
+    return float(np.median(ts)), out
+
+
 def gain_benchmark(n: int = 500, reps: int = 7) -> None:
     forest = partial_forest(size=50.0, voxel=0.2, seed=0)
     o, s, v = forest.origin, forest.states, forest.voxel
     centres, dirs = simple_frontiers(o, s, v)
-    t = time.perf_counter()
-    vp = viewpoints_in_crop(o, s, v, centres, dirs, clearance=0.55, altitude=(0.6, 2.4))
-    t_vp = (time.perf_counter() - t) * 1e3
+    t_vp, vp = _cpu_ms(lambda: viewpoints_in_crop(o, s, v, centres, dirs, clearance=0.55,
+                                                  altitude=(0.6, 2.4)), 3)
     pick = np.random.default_rng(0).choice(len(vp), n, replace=False)
     pos, yaw = vp.positions[pick], vp.yaws[pick]
     start = forest.flown[-1]
     sensor = SensorModel()
     rows = []
     for coarsen, r in ((2, reps), (1, 2)):
-        ts = []
-        for _ in range(r):
-            t0 = time.perf_counter()
-            cf = CostField.compute(o, s, v, start, clearance=0.55, coarsen=coarsen)
-            t1 = time.perf_counter()
-            res = gain_in_crop(cf, o, s, v, pos, yaw, sensor)
-            ts.append(((t1 - t0) * 1e3, (time.perf_counter() - t1) * 1e3))
-        ts = np.array(ts)
-        rows.append((coarsen * v, np.median(ts[:, 0]), np.median(ts[:, 1]),
-                     np.median(ts.sum(axis=1)), np.isfinite(res.distances).mean()))
+        t_s, cf = _cpu_ms(lambda c=coarsen: CostField.compute(o, s, v, start, clearance=0.55,
+                                                              coarsen=c), r)
+        t_g, res = _cpu_ms(lambda f=cf: gain_in_crop(f, o, s, v, pos, yaw, sensor), r)
+        rows.append((coarsen * v, t_s, t_g, t_s + t_g, np.isfinite(res.distances).mean()))
     print(f"\ninformation gain, N = {n} viewpoints, 50 m forest {s.shape} voxels of {v} m, "
           f"{np.mean(s == 0):.0%} unknown; {len(vp)} viewpoints generated from {len(centres)} "
-          f"frontiers in {t_vp:.1f} ms")
+          f"frontiers in {t_vp:.1f} CPU ms")
     print(f"{'search grid':>12} | {'Dijkstra ms':>11} | {'gains ms':>8} | {'total ms':>8} | "
           "reachable")
     for cell, t_s, t_g, tot, reach in rows:
         print(f"{cell:10.1f} m | {t_s:11.1f} | {t_g:8.1f} | {tot:8.1f} | {reach:.0%}")
+    grid = _pool(s, 2)
+    blocks, _ = unknown_blocks(o, s, v, 2.0)
+    sensors = pos[:300]
+    stages = {
+        "pool 0.2 -> 0.4 m": lambda: _pool(s, 2),
+        "inflate 0.75 m on 0.4 m grid": lambda: traversable_mask(grid, 0.4, 0.75),
+        "unknown blocks (2 m)": lambda: unknown_blocks(o, s, v, 2.0),
+        f"visibility 300 x {len(blocks)} blocks": lambda: _visible(sensors, yaw[:300], blocks,
+                                                                   sensor),
+    }
+    print("stages (CPU ms, median of 7): " + "; ".join(
+        f"{name} {_cpu_ms(fn, 7)[0]:.1f}" for name, fn in stages.items()))
 
 
 def main() -> None:
@@ -144,12 +164,14 @@ def main() -> None:
     ap.add_argument("--paper-budget", type=float, default=20.0,
                     help="seconds of paper-setting calls per N (at least one call)")
     ap.add_argument("--quick", action="store_true", help="N <= 1000 only, 10 calls")
+    ap.add_argument("--gain-only", action="store_true", help="part 2 only")
     args = ap.parse_args()
     sizes = [50, 200, 500, 1000, 2000, 5000]
     if args.quick:
         sizes, args.reps = [50, 200, 500, 1000], 10
     with threadpool_limits(1):
-        prioritize_table(sizes, args.reps, args.paper_budget)
+        if not args.gain_only:
+            prioritize_table(sizes, args.reps, args.paper_budget)
         gain_benchmark()
 
 

@@ -85,11 +85,11 @@ def unknown_blocks(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Centres (B, 3) world m and unknown-cell counts (B,) of the blocks holding unknown."""
     b = max(1, int(round(block / voxel)))
-    unk = (states == UNKNOWN).astype(np.int32)
-    counts = np.pad(unk, [(0, (-s) % b) for s in unk.shape])
-    for axis in range(3):  # strided sums, one axis at a time (b^3 cells per block)
-        counts = np.add.reduce([counts[(slice(None),) * axis + (slice(k, None, b),)]
-                                for k in range(b)])
+    unk = states == UNKNOWN
+    pad = [(0, (-s) % b) for s in unk.shape]
+    u = np.pad(unk, pad)
+    X, Y, Z = (n // b for n in u.shape)
+    counts = u.reshape(X, b, Y, b, Z, b).sum(axis=(1, 3, 5))
     nz = np.argwhere(counts > 0)
     lo = np.asarray(origin, dtype=float)
     hi = lo + np.array(states.shape) * voxel
