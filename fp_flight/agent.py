@@ -39,6 +39,7 @@ from fp_flight.control.paths import (
     path_on_field,
     remaining_path,
 )
+from fp_flight.control.safe_moves import braking_run_first, safe_separation
 from fp_flight.control.setpoint import Setpoint
 from fp_flight.control.trajectory import Trajectory
 from fp_flight.fp import (
@@ -79,14 +80,6 @@ SAME_TARGET_RADIUS = 0.3
 PEER_TARGET_RADIUS = 2.0
 """Viewpoints within this distance (m) of a live peer's target are left to that peer."""
 COMMS_LOG_PERIOD_NS = NS_PER_S
-BRAKE_TURN_DEG = 30.0
-"""A new path turning more than this (deg) from the drone's velocity starts with a
-braking run (see ``Agent._brake_first``)."""
-BRAKE_MIN_SPEED = 0.2
-"""Below this speed (m/s) a new path starts without a braking run."""
-SEPARATION_LEAD_S = 0.5
-"""A separation correction (m/s) also moves the position setpoint this far ahead (s), so
-the autopilot's position loop does not pull the drone back towards the peer."""
 
 
 def pose_matrix(position: np.ndarray, yaw_deg: float, pitch_deg: float = 0.0) -> np.ndarray:
@@ -476,9 +469,12 @@ class Agent:
         start_v = None if last is None else np.asarray(last.velocity)
         path = plan.path.copy()
         path[0] = self.position  # the drone moved while the plan was computed
-        path = self._brake_first(path, start_v)
-        if path is None:  # turning now would overshoot into an obstacle: fly on for now
-            return
+        tight = self.mission.team.drone_radius + self.map.voxel
+        braked = braking_run_first(path, start_v, self.mission.limits.a_max, self.map, tight,
+                                   self.mission.limits.fly_unknown)
+        if braked is None and self._trajectory is not None and not self._trajectory.done(now):
+            return  # braking straight on would hit an obstacle: fly on what is flown
+        path = path if braked is None else braked
         self._trajectory = Trajectory.along(
             path, start_time_ns=now, limits=self.mission.limits,
             start_yaw_deg=self.status.yaw_deg, end_yaw_deg=plan.target_yaw_deg,
@@ -486,52 +482,6 @@ class Agent:
         )
         self._flying_path = path
         self._flying_target = plan.target.copy()
-
-    def _separated(self, sp: Setpoint, dv: np.ndarray) -> Setpoint:
-        """``sp`` pushed by the separation velocity ``dv`` (m/s) where the push keeps the
-        setpoint clear of obstacles in the last plan's map (at the drone's radius plus one
-        voxel): the whole push, else its part along the trajectory (yield or go ahead on a
-        path already cleared), else none. Peers pushed drones into trunks."""
-        crop = self._crop
-        v = np.asarray(sp.velocity, dtype=float)
-        speed = float(np.linalg.norm(v))
-        along = (dv @ v) / speed**2 * v if speed > 0.05 else np.zeros(3)
-        tight = self.mission.team.drone_radius + self.map.voxel
-        for push in (dv, along):
-            if not np.any(push):
-                continue
-            pos = sp.position + push * SEPARATION_LEAD_S
-            if crop is None or not path_blocked(crop, np.vstack([self.position, pos]), tight,
-                                                self.mission.limits.fly_unknown, 0.0):
-                return Setpoint(sp.t_ns, pos, v + push, sp.yaw_deg)
-        self.status.separation_held += 1
-        return sp
-
-    def _brake_first(self, path: np.ndarray, velocity: np.ndarray | None) -> np.ndarray | None:
-        """``path`` (from the drone's position) preceded, when it turns away from the
-        drone's velocity (m/s) by more than ``BRAKE_TURN_DEG``, by the point where the drone
-        stops if it brakes at a_max straight on: a new trajectory only keeps the velocity
-        along its first segment, and the drone's momentum across it carried it up to
-        v^2 / 2 a_max off the path, into trunks the path cleared. None when that braking
-        run, or the way back from it, is blocked (checked at the drone's radius plus one
-        voxel) while the current trajectory is still flyable: keep flying that one."""
-        speed = 0.0 if velocity is None else float(np.linalg.norm(velocity))
-        if speed < BRAKE_MIN_SPEED or len(path) < 2:
-            return path
-        first = path[1] - path[0]
-        if first @ velocity >= speed * np.linalg.norm(first) * math.cos(
-                math.radians(BRAKE_TURN_DEG)):
-            return path
-        stop = path[0] + velocity * speed / (2 * self.mission.limits.a_max)
-        tight = self.mission.team.drone_radius + self.map.voxel
-        fly_unknown = self.mission.limits.fly_unknown
-        if path_blocked(self.map, np.vstack([path[0], stop]), tight, fly_unknown, 0.0):
-            flyable = self._trajectory is not None and not self._trajectory.done(
-                self.clock.now_ns())
-            return None if flyable else path
-        back = [] if not path_blocked(self.map, np.vstack([stop, path[1]]), tight,
-                                      fly_unknown, 0.0) else [path[0]]
-        return np.vstack([path[0], stop, *back, path[1:]])
 
     def _keep_flying(self, plan: Plan, now: int) -> bool:
         """Keep the trajectory being flown when the plan keeps its target and the rest of
@@ -563,7 +513,12 @@ class Agent:
             dv = separation_velocity(self.position, sp.velocity, near,
                                      self.mission.limits.min_separation)
             if np.any(dv):
-                sp = self._separated(sp, dv)
+                pushed = safe_separation(sp, dv, self.position, self._crop,
+                                         self.mission.team.drone_radius + self.map.voxel,
+                                         self.mission.limits.fly_unknown)
+                if pushed is None:
+                    self.status.separation_held += 1
+                sp = sp if pushed is None else pushed
         previous = self.limiter.last
         out = self.limiter.apply(sp)
         v = np.asarray(out.velocity, dtype=float)
