@@ -128,7 +128,7 @@ class FrontierTracker:
             unknown[:, 1:-1, 1:-1, 2:],
         ]
         front = free & np.logical_or.reduce(shifted)
-        rows, x, y, z = np.nonzero(front)
+        rows, x, y, z = np.unravel_index(np.flatnonzero(front), front.shape)  # C order
         sh = np.stack([u[rows, x, y, z] for u in shifted], -1)  # (F, 6)
         vec = sh.astype(np.float64) @ _DIRS.astype(np.float64)
         norm = np.linalg.norm(vec, axis=1)
