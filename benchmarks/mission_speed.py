@@ -46,11 +46,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("mission", nargs="?", default=str(ROOT / "missions" / "paper_sparse_1.toml"))
     ap.add_argument("--set", dest="overrides", action="append", default=[])
+    ap.add_argument("--threads", type=int, default=1, help="lockstep threads (drones per tick)")
     args = ap.parse_args()
     mission = load_mission(args.mission, args.overrides)
     with tempfile.TemporaryDirectory() as tmp:
         cpu0 = time.process_time()
-        s = run_mission(mission, Path(tmp), progress=True)
+        s = run_mission(mission, Path(tmp), progress=True, threads=args.threads)
         cpu = time.process_time() - cpu0
         final, worst = drift(Path(s.log))
         size = Path(s.log).stat().st_size
@@ -59,7 +60,7 @@ def main() -> None:
     print(f"result             {'SUCCESS' if s.success else 'FAILED'} ({s.reason}), "
           f"coverage {s.coverage * 100:.1f} %")
     print(f"time to target     {s.time_to_target_s} s (sim)")
-    print(f"lockstep speed     {s.speed_x:.2f}x real time "
+    print(f"lockstep speed     {s.speed_x:.2f}x real time on {args.threads} thread(s) "
           f"({s.sim_time_s:.0f} sim s in {s.wall_time_s:.0f} wall s)")
     print(f"CPU                {cpu:.0f} s process CPU -> {s.sim_time_s / cpu:.2f} sim s per CPU s")
     print(f"path length        {', '.join(f'{p:.1f}' for p in s.path_length_m)} m")

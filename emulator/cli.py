@@ -61,6 +61,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--realtime", action="store_true",
                      help="separate agent processes over real sockets, in real time")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--threads", type=int, default=None,
+                     help="lockstep: step the drones on N threads (default: min(cores, drones))")
 
     bench = sub.add_parser("bench", help="run the paper's experiment grid (Table I, Fig. 6)")
     bench.add_argument("action", choices=["table1"])

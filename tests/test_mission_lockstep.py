@@ -89,10 +89,11 @@ def test_review_reads_the_mission_log(ci_run, tmp_path):
     assert summary
 
 
-def _short(tmp_path: Path, name: str, seconds: float, *overrides: str) -> Lockstep:
+def _short(tmp_path: Path, name: str, seconds: float, *overrides: str,
+           threads: int = 1) -> Lockstep:
     mission = load_mission(CI_MISSION, [f"name={name}", f"success.time_limit={seconds}",
                                         *overrides])
-    return Lockstep(mission, tmp_path)
+    return Lockstep(mission, tmp_path, threads=threads)
 
 
 def test_same_seed_same_numbers(tmp_path):
@@ -102,6 +103,8 @@ def test_same_seed_same_numbers(tmp_path):
     assert a.path_length_m == b.path_length_m
     c = _short(tmp_path, "c", 14, "seed=7").run()
     assert c.coverage_curve != a.coverage_curve
+    d = _short(tmp_path, "d", 14, threads=2).run()  # drones stepped on a thread pool
+    assert d.coverage_curve == a.coverage_curve and d.path_length_m == a.path_length_m
 
 
 class _GroundStation:
@@ -226,7 +229,7 @@ def test_froshe_and_fame_planners_fly_the_ci_mission(tmp_path, kind):
 
 def test_a_drone_killed_mid_run_and_the_rest_still_finish(tmp_path):
     run = Lockstep(load_mission(CI_MISSION, ["name=killed", "team.count=3",
-                                             "success.time_limit=150"]), tmp_path)
+                                             "success.time_limit=150"]), tmp_path, threads=2)
     while run.clock.now_ns() < 10e9:
         assert run.step() is None
     run.kill(1)
