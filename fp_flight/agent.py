@@ -515,6 +515,7 @@ class Agent:
             if np.any(dv):
                 pushed = safe_separation(sp, dv, self.position, self._crop,
                                          self.mission.team.drone_radius + self.map.voxel,
+                                         self.mission.limits.a_max,
                                          self.mission.limits.fly_unknown)
                 if pushed is None:
                     self.status.separation_held += 1

@@ -53,12 +53,13 @@ def braking_run_first(path: np.ndarray, velocity: np.ndarray | None, a_max: floa
 
 
 def safe_separation(sp: Setpoint, push: np.ndarray, position: np.ndarray,
-                    crop: DenseCrop | None, clearance: float,
+                    crop: DenseCrop | None, clearance: float, a_max: float,
                     allow_unknown: bool = False) -> Setpoint | None:
-    """``sp`` pushed by ``push`` (m/s) if the straight line from ``position`` to the pushed
-    setpoint is clear in ``crop`` at ``clearance``; else pushed by the part of ``push``
-    along ``sp``'s velocity (yield, or go ahead, on a path already cleared) if that is
-    clear; else None. Without a crop (no plan yet) the whole push."""
+    """``sp`` pushed by ``push`` (m/s) if the drone's run from ``position`` through the
+    pushed setpoint to where it stops (braking at ``a_max`` from the pushed velocity) is
+    clear in ``crop`` at ``clearance``; else pushed by the part of ``push`` along ``sp``'s
+    velocity (yield, or go ahead, on a path already cleared) if that is clear; else None.
+    Without a crop (no plan yet) the whole push."""
     v = np.asarray(sp.velocity, dtype=float)
     speed = float(np.linalg.norm(v))
     along = (push @ v) / speed**2 * v if speed > 0.05 else np.zeros(3)
@@ -66,7 +67,8 @@ def safe_separation(sp: Setpoint, push: np.ndarray, position: np.ndarray,
         if not np.any(dv):
             continue
         pos = np.asarray(sp.position, dtype=float) + dv * SEPARATION_LEAD_S
-        line = np.vstack([position, pos])
+        w = v + dv
+        line = np.vstack([position, pos, pos + w * float(np.linalg.norm(w)) / (2 * a_max)])
         if crop is None or not path_blocked(window(crop, line, clearance), line, clearance,
                                             allow_unknown, 0.0):
             return Setpoint(sp.t_ns, pos, v + dv, sp.yaw_deg)

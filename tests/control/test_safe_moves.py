@@ -55,13 +55,13 @@ def test_separation_push_never_enters_an_obstacle():
     pos = np.array([5.0, 5.0, 1.0])
     sp = Setpoint(0, pos, np.array([1.0, 0, 0]), 0.0)
     toward = np.array([0.3, 0.8, 0.0])  # a peer on the right pushes left, into the trunk
-    out = safe_separation(sp, toward, pos, crop, TIGHT)
+    out = safe_separation(sp, toward, pos, crop, TIGHT, 1.0)
     np.testing.assert_allclose(out.velocity, [1.3, 0, 0])  # only the along-path part
     assert out.position[1] == pos[1]
-    assert safe_separation(sp, np.array([0, 0.8, 0]), pos, crop, TIGHT) is None
-    away = safe_separation(sp, np.array([0, -0.8, 0]), pos, crop, TIGHT)
+    assert safe_separation(sp, np.array([0, 0.8, 0]), pos, crop, TIGHT, 1.0) is None
+    away = safe_separation(sp, np.array([0, -0.8, 0]), pos, crop, TIGHT, 1.0)
     np.testing.assert_allclose(away.velocity, [1.0, -0.8, 0])
-    assert safe_separation(sp, toward, pos, None, TIGHT).velocity[1] == 0.8  # no map yet
+    assert safe_separation(sp, toward, pos, None, TIGHT, 1.0).velocity[1] == 0.8  # no map yet
 
 
 def test_window_keeps_the_voxels_around_the_points():
