@@ -31,6 +31,7 @@ from threadpoolctl import threadpool_limits
 from fp_flight.agent_log import AgentLog
 from fp_flight.clock import NS_PER_S, Clock
 from fp_flight.comms import PeerKind, TeamComms, agent_status
+from fp_flight.control.autopilot_frame import AutopilotFrame
 from fp_flight.control.limiter import Geofence, SetpointLimiter
 from fp_flight.control.paths import (
     DenseCrop,
@@ -221,6 +222,7 @@ class Agent:
             clustering=p.clustering, max_components=p.max_components, seed=mission.seed + drone_id
         )
         self.planner = make_planner(p, mission.limits, seed=mission.seed + drone_id)
+        self.autopilot_frame = AutopilotFrame()  # odometry drift off the autopilot's frame
         self.limiter = SetpointLimiter(
             mission.limits, Geofence.from_bounds(lo, hi, mission.limits.geofence_margin)
         )
@@ -258,6 +260,8 @@ class Agent:
         perceive, exchange with peers and plan when due."""
         now = self.clock.now_ns()
         self.link.update()
+        if self.link.state.connected:  # map-frame setpoints -> the autopilot's frame
+            self.autopilot_frame.record(now, self.link.state.position)
         if not self._started:
             self._started = True
             self.link.start()
@@ -344,6 +348,7 @@ class Agent:
             return
         if self.autopilot_poses is None:  # else the pose is the autopilot's, every tick
             self._pose = res.pose_world @ np.linalg.inv(self.T_body_sensor)
+            self.autopilot_frame.observe(res.stamp_ns, self._pose[:3, 3])
         self.map.integrate(res.origin_world, res.points_world, self.mission.sensor.range)
         self.status.position = self.position
         fwd = self._pose[:3, 0]
@@ -521,7 +526,7 @@ class Agent:
                     self.status.separation_held += 1
                 sp = sp if pushed is None else pushed
         previous = self.limiter.last
-        out = self.limiter.apply(sp)
+        out = self.limiter.apply(self.autopilot_frame.to_autopilot(sp))
         v = np.asarray(out.velocity, dtype=float)
         self.status.max_speed_cmd = max(self.status.max_speed_cmd, float(np.linalg.norm(v)))
         if previous is not None and out.t_ns > previous.t_ns:

@@ -9,16 +9,12 @@ after 100 s in the 30 m forest). Converted into the autopilot's frame
 (:class:`fp_flight.control.autopilot_frame.AutopilotFrame`), the drone tracks its map-frame
 trajectory within the tracking lag (median horizontal error 0.08 m, against 0.21 m flown
 unconverted, where the setpoints also sit up to 0.6 m off the drone after every replan).
-
-xfail until the agent applies the conversion (the diff is in helper R's report): when this
-XPASSes, remove the marker.
 """
 
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from emulator.missions import Lockstep
 from fp_flight.mission import load_mission
@@ -40,8 +36,6 @@ def _drifting(register, clock):
     return wrapped
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="Agent does not yet convert setpoints with AutopilotFrame")
 def test_drifted_odometry_does_not_move_the_drone_off_its_map_frame_path(tmp_path):
     mission = load_mission(ROOT / "missions" / "ci_small.toml",
                            ["success.time_limit=45", "logging.scan_every=0"])
