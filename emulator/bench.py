@@ -239,25 +239,25 @@ def _init_worker() -> None:
         os.environ.setdefault(var, "1")
 
 
-def dask_executor(address: str) -> Executor:
-    """A ``concurrent.futures`` executor on the Dask cluster at ``address``."""
+def dask_client(address: str) -> Any:
+    """A ``distributed.Client`` of the Dask cluster at ``address`` (close it when done; its
+    ``get_executor()`` is a ``concurrent.futures`` executor for :func:`run_grid`)."""
     try:
         from distributed import Client
     except ImportError as err:
         raise UsageError("--scheduler needs Dask: pip install 'fp-flight[cluster]'") from err
     try:
-        client = Client(address, timeout=10)
+        return Client(address, timeout=10)
     except (OSError, TimeoutError, ValueError) as err:
         raise UsageError(f"--scheduler: cannot reach a Dask scheduler at {address}: "
                          f"{err}") from err
-    return client.get_executor(pure=False)
 
 
 def run_grid(jobs: list[RunJob], n_procs: int, progress: bool = True,
              on_row: Callable[[list[RunRow]], None] | None = None,
              executor: Executor | None = None) -> list[RunRow]:
     """Run the jobs over ``n_procs`` local processes, or on ``executor`` (e.g.
-    :func:`dask_executor`), skipping finished ones; rows in job order. ``on_row`` gets the
+    :func:`dask_client`'s), skipping finished ones; rows in job order. ``on_row`` gets the
     rows finished so far (in job order) after every run."""
     from tqdm import tqdm
 
@@ -411,6 +411,42 @@ def markdown_table(rows: list[dict[str, str]]) -> str:
         v = imps[p]
         avg = f"{statistics.fmean(v):+.1f} % over {len(v)} cells" if v else "n/a"
         out.write(f"- mean FP improvement, {p}: {avg}\n")
+        pairs = [(stats[(*c, n, p, False)], stats[(*c, n, p, True)]) for c in cols
+                 for n in teams if (*c, n, p, False) in stats and (*c, n, p, True) in stats]
+        spread = [(a.std, b.std) for a, b in pairs if a.ok > 1 and b.ok > 1]
+        out.write(f"- lower std with FP, {p}: {sum(b < a for a, b in spread)} of "
+                  f"{len(spread)} cells (with >= 2 successful seeds each)\n")
+    crashed = sum(1 for r in rows if r.get("collisions") not in (None, "", "0"))
+    out.write(f"- runs with a collision: {crashed} of {len(rows)}\n")
+    out.write(_paths_table(groups, cols, teams, planners, fps, col_name, label))
+    return out.getvalue()
+
+
+def _paths_table(groups, cols, teams, planners, fps, col_name, label) -> str:
+    """Trajectory overlaps (a drone crossing a peer's path) and path length per drone (m),
+    means over the successful seeds, in the layout of the time table."""
+    def mean_of(rows: list[dict[str, str]], key: str) -> float | None:
+        v = [float(r[key]) for r in rows if r["success"] == "True" and r.get(key) not in
+             (None, "")]
+        return statistics.fmean(v) if v else None
+
+    head = ["n_r", "planner"] + [f"{col_name(c)} {label[f]}" for c in cols for f in fps]
+    out = io.StringIO()
+    out.write("\nTrajectory overlaps / mean path length per drone (m), means over successful "
+              "seeds:\n\n| " + " | ".join(head) + " |\n|" + "---|" * len(head) + "\n")
+    for n in teams:
+        for p in planners:
+            cells = []
+            for c in cols:
+                for f in fps:
+                    rows = groups.get((*c, n, p, f))
+                    if not rows:
+                        cells.append("")
+                        continue
+                    ov, length = mean_of(rows, "overlaps"), mean_of(rows, "path_mean_m")
+                    cells.append(f"{'—' if ov is None else f'{ov:.1f}'} / "
+                                 f"{'—' if length is None else f'{length:.0f}'}")
+            out.write("| " + " | ".join([n, p, *cells]) + " |\n")
     return out.getvalue()
 
 
@@ -464,9 +500,13 @@ def bench_cli(args) -> int:
         write_csv(rows, out / CSV_NAME)
         write_markdown(read_csv(out / CSV_NAME), out / MD_NAME)
 
-    executor = dask_executor(args.scheduler) if args.scheduler else None
-    rows = run_grid(jobs, args.jobs or os.cpu_count() or 1, progress=not args.quiet,
-                    on_row=write_tables, executor=executor)
+    n_procs = args.jobs or os.cpu_count() or 1
+    if args.scheduler:
+        with dask_client(args.scheduler) as client:
+            rows = run_grid(jobs, n_procs, progress=not args.quiet, on_row=write_tables,
+                            executor=client.get_executor(pure=False))
+    else:
+        rows = run_grid(jobs, n_procs, progress=not args.quiet, on_row=write_tables)
     write_tables(rows)
     failed = sum(not r.success for r in rows)
     print(f"{len(rows)} runs ({failed} failed) in {time.perf_counter() - t0:.0f} s: "

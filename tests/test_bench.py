@@ -153,6 +153,10 @@ def test_improvement_and_table_from_a_hand_made_csv(tmp_path: Path) -> None:
     assert "| 3 | froshe | 62.0 ± 2.8 | **57.0** ± <u>0.0</u> (+8.1 %) |" in md
     assert "mean FP improvement, fame: +22.7 % over 1 cells" in md
     assert "mean FP improvement, froshe: +8.1 % over 1 cells" in md
+    assert "lower std with FP, fame: 1 of 1 cells" in md  # 7.1 < 14.1
+    assert "lower std with FP, froshe: 1 of 1 cells" in md  # 0.0 < 2.8
+    assert "runs with a collision: 0 of 9" in md
+    assert "| 3 | fame | — / — | — / — |" in md  # the hand rows have no overlaps or paths
 
 
 @pytest.mark.parametrize("extra, message", [
