@@ -55,9 +55,10 @@ def braking_run_first(path: np.ndarray, velocity: np.ndarray | None, a_max: floa
 def safe_separation(sp: Setpoint, push: np.ndarray, position: np.ndarray,
                     crop: DenseCrop | None, clearance: float, a_max: float,
                     allow_unknown: bool = False) -> Setpoint | None:
-    """``sp`` pushed by ``push`` (m/s) if the drone's run from ``position`` through the
-    pushed setpoint to where it stops (braking at ``a_max`` from the pushed velocity) is
-    clear in ``crop`` at ``clearance``; else pushed by the part of ``push`` along ``sp``'s
+    """``sp`` pushed by ``push`` (m/s) if the drone's runs are clear in ``crop`` at
+    ``clearance``: from ``position`` through the pushed setpoint to where it stops (braking
+    at ``a_max`` from the pushed velocity), and from ``position`` along the pushed velocity
+    for ``SEPARATION_LEAD_S`` then braking; else pushed by the part of ``push`` along ``sp``'s
     velocity (yield, or go ahead, on a path already cleared) if that is clear; else None.
     Without a crop (no plan yet) the whole push."""
     v = np.asarray(sp.velocity, dtype=float)
@@ -68,9 +69,15 @@ def safe_separation(sp: Setpoint, push: np.ndarray, position: np.ndarray,
             continue
         pos = np.asarray(sp.position, dtype=float) + dv * SEPARATION_LEAD_S
         w = v + dv
-        line = np.vstack([position, pos, pos + w * float(np.linalg.norm(w)) / (2 * a_max)])
-        if crop is None or not path_blocked(window(crop, line, clearance), line, clearance,
-                                            allow_unknown, 0.0):
+        stop = w * float(np.linalg.norm(w)) / (2 * a_max)
+        p0 = np.asarray(position, dtype=float)
+        # the setpoint's run, and the drone's own along the commanded velocity (the two part
+        # when the push cancels the path's velocity and the trajectory runs on)
+        runs = (np.vstack([p0, pos, pos + stop]),
+                np.vstack([p0, p0 + w * SEPARATION_LEAD_S + stop]))
+        if crop is None or not any(
+                path_blocked(window(crop, run, clearance), run, clearance, allow_unknown, 0.0)
+                for run in runs):
             return Setpoint(sp.t_ns, pos, v + dv, sp.yaw_deg)
     return None
 

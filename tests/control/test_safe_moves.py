@@ -83,3 +83,13 @@ def test_a_shared_target_is_left_to_the_drone_with_the_better_claim():
     assert len(_targets_of([PeerInfo(1, c, target=target)], a, 0)) == 0
     assert len(_targets_of([PeerInfo(0, a, target=target)], c, 1)) == 1
     assert len(_targets_of([PeerInfo(2, b, target=target, alive=False)], c, 1)) == 0
+
+
+def test_a_push_is_checked_along_the_drones_own_run_when_the_setpoint_ran_ahead():
+    crop = _crop_with_trunk((5.0, 5.8))  # trunk 0.8 m to the drone's left
+    pos = np.array([5.0, 5.0, 1.0])
+    sp = Setpoint(0, np.array([6.5, 5.0, 1.0]), np.array([1.0, 0, 0]), 0.0)  # 1.5 m ahead
+    dodge = np.array([-1.0, 0.8, 0.0])  # cancel the approach to a peer ahead, step left
+    out = safe_separation(sp, dodge, pos, crop, TIGHT, 1.0)
+    assert out is not None and out.velocity[1] == 0.0  # no sideways step into the trunk
+    np.testing.assert_allclose(out.velocity, [0.0, 0.0, 0.0])  # it yields instead
