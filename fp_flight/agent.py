@@ -202,6 +202,8 @@ class Agent:
         self.flight_band = (np.array([lo[0], lo[1], z_lo]), np.array([hi[0], hi[1], z_hi]))
         self.visited = np.zeros((0, 3))
         self.clearance = mission.team.drone_radius + mission.limits.safety_margin
+        # what may not be entered at all (m): the braking-run and separation checks
+        self.hard_clearance = mission.team.drone_radius + mission.map.voxel
         self.T_body_sensor = mount_transform(mission.sensor.mount_pitch)
         self.map = VoxelMap(voxel=mission.map.voxel, bounds=(lo, hi), source_id=drone_id)
         self.frontiers = FrontierTracker(self.map, (lo, hi))
@@ -260,8 +262,6 @@ class Agent:
         perceive, exchange with peers and plan when due."""
         now = self.clock.now_ns()
         self.link.update()
-        if self.link.state.connected:  # map-frame setpoints -> the autopilot's frame
-            self.autopilot_frame.record(now, self.link.state.position)
         if not self._started:
             self._started = True
             self.link.start()
@@ -270,8 +270,10 @@ class Agent:
                                                 name=f"uav{self.id}-perception-planning")
                 self._worker.start()
         self._track_distance()
-        if self.autopilot_poses is not None and self.link.state.connected:
-            st = self.link.state  # the map is in the autopilot's frame: its pose is ours
+        st = self.link.state
+        if st.connected and self.autopilot_poses is None:  # map frame -> autopilot's frame
+            self.autopilot_frame.record(now, st.position)
+        elif st.connected:  # the map is in the autopilot's frame: its pose is ours
             self.autopilot_poses.add(now, st.position, st.yaw_deg)
             self._pose = pose_matrix(st.position, st.yaw_deg)
         ready = self.link.phase == Phase.READY
@@ -474,9 +476,8 @@ class Agent:
         start_v = None if last is None else np.asarray(last.velocity)
         path = plan.path.copy()
         path[0] = self.position  # the drone moved while the plan was computed
-        tight = self.mission.team.drone_radius + self.map.voxel
-        braked = braking_run_first(path, start_v, self.mission.limits.a_max, self.map, tight,
-                                   self.mission.limits.fly_unknown)
+        braked = braking_run_first(path, start_v, self.mission.limits.a_max, self.map,
+                                   self.hard_clearance, self.mission.limits.fly_unknown)
         if braked is None and self._trajectory is not None and not self._trajectory.done(now):
             return  # braking straight on would hit an obstacle: fly on what is flown
         path = path if braked is None else braked
@@ -519,8 +520,7 @@ class Agent:
                                      self.mission.limits.min_separation)
             if np.any(dv):
                 pushed = safe_separation(sp, dv, self.position, self._crop,
-                                         self.mission.team.drone_radius + self.map.voxel,
-                                         self.mission.limits.a_max,
+                                         self.hard_clearance, self.mission.limits.a_max,
                                          self.mission.limits.fly_unknown)
                 if pushed is None:
                     self.status.separation_held += 1
