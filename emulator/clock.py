@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import time
 
+NS_PER_S = 1_000_000_000
+"""Nanoseconds per second: the one time constant of the emulator."""
+
 
 class SimClock:
     """Lockstep clock: advanced explicitly by the harness."""

@@ -14,14 +14,13 @@ import signal
 import time
 from pathlib import Path
 
-from fp_flight.agent import Agent
 from fp_flight.clock import MonotonicClock
 from fp_flight.comms import comms_for_mission
 from fp_flight.errors import BadInput
-from fp_flight.logging import LogWriter
 from fp_flight.mission import load_mission
 from fp_flight.perception.scan_source import open_scan_source
-from fp_flight.vehicle import LinkConfig, VehicleLink, open_transport
+from fp_flight.vehicle import open_transport
+from fp_flight.wiring import build_agent, open_log
 
 COMMS_PORT_BASE = 7600
 """Drone I listens for its peers on UDP 7600+I unless ``--listen`` says otherwise."""
@@ -41,21 +40,15 @@ def fly(args: argparse.Namespace) -> int:
         raise BadInput(f"--id {args.id}: the mission has drones 0..{mission.team.count - 1}")
     listen = _hostport(args.listen or f"0.0.0.0:{COMMS_PORT_BASE + args.id}", "--listen")
     peers = [_hostport(p, "--peers") for p in args.peers]
-    start = mission.team.start_poses()[args.id]
     clock = MonotonicClock()
     transport = open_transport(args.connect)
     scans = open_scan_source(args.lidar)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    log = LogWriter(out / f"{mission.name}-uav{args.id}.mcap",
-                    metadata={"mission": mission.model_dump_json(), "seed": str(mission.seed),
-                              "drone": str(args.id), "connect": args.connect})
-    lim = mission.limits
-    link = VehicleLink(transport, clock, LinkConfig(
-        start_enu=(start.x, start.y, start.z), start_yaw_deg=start.yaw,
-        takeoff_altitude=mission.team.takeoff_altitude,
-        speed_limits=(lim.v_max, lim.a_max, lim.vz_max)))
-    agent = Agent(mission, args.id, link, scans, clock, log, background=True)
+    log = open_log(out / f"{mission.name}-uav{args.id}.mcap", mission, "fly",
+                   Path(args.mission).read_text(encoding="utf-8"), drone=args.id,
+                   connect=args.connect, overrides=" ".join(args.overrides))
+    agent = build_agent(mission, args.id, transport, scans, clock, log, background=True)
     if args.peers:
         try:
             comms = comms_for_mission(mission, args.id, listen, peers, clock, agent.map)

@@ -57,6 +57,10 @@ class ArduCopterRules(FlavorRules):
     arm_statustext_prefix = "PreArm: "
     set_position_frames = frozenset({_F.MAV_FRAME_LOCAL_NED, _F.MAV_FRAME_LOCAL_OFFSET_NED,
                                      _F.MAV_FRAME_BODY_NED, _F.MAV_FRAME_BODY_OFFSET_NED})
+    battery_capacity_param = "BATT_CAPACITY"
+    base_port = 5760
+    port_stride = 10
+    transport = "tcp"
     # streams per REQUEST_DATA_STREAM stream id (MAV_DATA_STREAM_*)
     data_streams = {
         _F.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS", "GPS_RAW_INT", "EXTENDED_SYS_STATE",

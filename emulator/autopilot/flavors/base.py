@@ -44,10 +44,23 @@ class FlavorRules:
     denied_result: int
     arm_statustext_prefix: str
     set_position_frames: frozenset[int]
+    battery_capacity_param: str
+    """The parameter that sets the pack's capacity (mAh)."""
+    base_port: int
+    """Vehicle 0's MAVLink port by the stack's SITL convention."""
+    port_stride: int
+    """Vehicle i's port is ``base_port + port_stride * i``."""
+    transport: str
+    """``"udp"``: the vehicle sends to its port and answers whoever talks to it (PX4);
+    ``"tcp"``: the vehicle listens on its port (ArduPilot SITL)."""
 
     def __init__(self) -> None:
         self.by_name = {m.name: m for m in self.modes}
         self.by_custom = {m.custom_mode: m for m in self.modes}
+
+    def client_url(self, host: str, port: int) -> str:
+        """The ``fp-flight fly --connect`` URL of a vehicle served on ``host:port``."""
+        return f"udpin://{host}:{port}" if self.transport == "udp" else f"tcp://{host}:{port}"
 
     def decode_set_mode(self, base_mode: float, p2: float, p3: float) -> ModeSpec | None:
         """The mode a MAV_CMD_DO_SET_MODE / SET_MODE asks for, or None if unknown."""

@@ -62,6 +62,10 @@ class PX4Rules(FlavorRules):
     denied_result = _F.MAV_RESULT_TEMPORARILY_REJECTED
     arm_statustext_prefix = "Arming denied: "
     set_position_frames = frozenset({_F.MAV_FRAME_LOCAL_NED, _F.MAV_FRAME_BODY_NED})
+    battery_capacity_param = "BAT1_CAPACITY"
+    base_port = 14540
+    port_stride = 1
+    transport = "udp"
 
     def decode_set_mode(self, base_mode: float, p2: float, p3: float) -> ModeSpec | None:
         if not math.isfinite(base_mode) or not int(base_mode) & _CUSTOM:

@@ -1,0 +1,57 @@
+"""One way to wire a drone from a mission: its log, its vehicle link and its agent.
+
+Every entry point uses these three functions, so a drone flies the same whether it runs
+in ``fp-flight fly`` on a companion computer, in the lockstep harness or in a real-time
+harness run:
+
+- :func:`open_log` opens an MCAP log with the ``fp-flight`` metadata record and the
+  ``/mission`` message (the resolved mission: what the review checks limits against);
+- :func:`link_config` turns the mission into the :class:`~fp_flight.vehicle.LinkConfig`
+  of drone ``i`` (start pose, takeoff altitude, the speed limits written into the
+  autopilot's own controller);
+- :func:`build_agent` joins a transport, a scan source, a clock and a log into an
+  :class:`~fp_flight.agent.Agent`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from fp_flight.agent import Agent
+from fp_flight.clock import Clock
+from fp_flight.logging import LogWriter, mission_message, run_metadata, topics
+from fp_flight.mission import Mission
+from fp_flight.perception.scan_source import ScanSource
+from fp_flight.vehicle import LinkConfig, Transport, VehicleLink
+
+__all__ = ["build_agent", "link_config", "open_log"]
+
+
+def open_log(path: Path, mission: Mission, mode: str, mission_text: str = "",
+             **extra: Any) -> LogWriter:
+    """An MCAP log at ``path`` for a run of ``mission``: the metadata record (``mode``:
+    ``fly``, ``lockstep`` or ``realtime``; ``mission_text``: the mission file as written;
+    ``extra``: more key/values) and the ``/mission`` message at time 0."""
+    log = LogWriter(path, metadata=run_metadata(mission, mission_text, mode=mode, **extra))
+    log.message(topics.MISSION, 0, mission_message(mission))
+    return log
+
+
+def link_config(mission: Mission, drone_id: int) -> LinkConfig:
+    """Drone ``drone_id``'s link: its start pose (world ENU m, yaw deg), the team's
+    takeoff altitude (m above the start) and the mission's (v_max, a_max, vz_max)."""
+    start = mission.team.start_poses()[drone_id]
+    lim = mission.limits
+    return LinkConfig(start_enu=(start.x, start.y, start.z), start_yaw_deg=start.yaw,
+                      takeoff_altitude=mission.team.takeoff_altitude,
+                      speed_limits=(lim.v_max, lim.a_max, lim.vz_max))
+
+
+def build_agent(mission: Mission, drone_id: int, transport: Transport, scans: ScanSource,
+                clock: Clock, log: LogWriter | None, background: bool = False) -> Agent:
+    """Drone ``drone_id``'s agent, talking MAVLink over ``transport`` with the link of
+    :func:`link_config`; ``background``: perception and planning on a worker thread
+    (real time) instead of inline in every tick (lockstep)."""
+    link = VehicleLink(transport, clock, link_config(mission, drone_id))
+    return Agent(mission, drone_id, link, scans, clock, log, background=background)
