@@ -6,12 +6,12 @@ The only part of fp_flight that sees NED; everything it exposes is world ENU.
 from fp_flight.vehicle.link import (
            LinkConfig,
            LinkEvent,
-           LinkStats,
            Phase,
            VehicleLink,
+           VehicleLinkStats,
            VehicleState,
 )
 from fp_flight.vehicle.transport import PipeTransport, Transport, open_transport, parse_url
 
-__all__ = ["LinkConfig", "LinkEvent", "LinkStats", "Phase", "PipeTransport", "Transport",
+__all__ = ["LinkConfig", "LinkEvent", "VehicleLinkStats", "Phase", "PipeTransport", "Transport",
            "VehicleLink", "VehicleState", "open_transport", "parse_url"]

@@ -122,7 +122,7 @@ class VehicleState:
 
 
 @dataclass
-class LinkStats:
+class VehicleLinkStats:
     """Counters: what came in, what was dropped, what went out."""
 
     rx_messages: int = 0
@@ -176,7 +176,7 @@ class VehicleLink:
         self.mav = mav.MAVLink(_FileShim(transport), srcSystem=cfg.source_system or
                                cfg.target_system or 1, srcComponent=cfg.source_component)
         self.mav.robust_parsing = True
-        self.stats = LinkStats()
+        self.stats = VehicleLinkStats()
         self.events: deque[LinkEvent] = deque(maxlen=200)
         self.on_message: Callable[[str, Any], None] | None = None
         self.on_event: Callable[[LinkEvent], None] | None = None
