@@ -12,15 +12,19 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from fp_flight.control.limiter import Geofence, SetpointLimiter
 from fp_flight.control.paths import DenseCrop, path_blocked, plan_path
 from fp_flight.control.trajectory import Trajectory
-from fp_flight.fp.synthetic import partial_forest
 from fp_flight.mission import LimitsConfig
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests.fixtures
+from tests.fixtures.synthetic_forest import partial_forest  # noqa: E402
 
 
 def median_ms(fn, repeats: int) -> tuple[float, object]:

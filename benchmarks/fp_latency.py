@@ -26,8 +26,10 @@ gain at N = 500 <= 50 ms.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -35,8 +37,10 @@ from threadpoolctl import threadpool_limits
 from fp_flight.control.search import CostField, _pool, traversable_mask
 from fp_flight.fp import FrontierPrioritizer
 from fp_flight.fp.gain import SensorModel, _visible, gain_in_crop, unknown_blocks
-from fp_flight.fp.synthetic import partial_forest, simple_frontiers
 from fp_flight.fp.viewpoints import viewpoints_in_crop
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests.fixtures
+from tests.fixtures.synthetic_forest import partial_forest, simple_frontiers  # noqa: E402
 
 SIGMA = np.array([1.5, 1.5, 0.3])
 

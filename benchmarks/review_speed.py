@@ -8,12 +8,15 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-from fp_flight.logging.synthetic import SyntheticFlight, write_synthetic_log
 from fp_flight.review.cli import review_logs
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests.fixtures
+from tests.fixtures.synthetic_log import SyntheticFlight, write_synthetic_log  # noqa: E402
 
 
 def main() -> None:

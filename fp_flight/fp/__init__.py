@@ -7,7 +7,7 @@
 
 Pipeline on a voxel map: ``generate_viewpoints`` (one per frontier) -> ``merge_viewpoints``
 (own + peers') -> ``information_gain`` (one Dijkstra, routed gains) -> ``prioritize``
-(inline, or beside the control loop with ``PrioritizerWorker``).
+(the agent runs the whole round beside its control loop in real flights).
 """
 
 from fp_flight.fp.gain import GainResult, SensorModel, gain_in_crop, information_gain
@@ -15,14 +15,12 @@ from fp_flight.fp.merge import Merged, ViewpointSet, merge_viewpoints
 from fp_flight.fp.priorities import Priorities
 from fp_flight.fp.prioritizer import FrontierPrioritizer
 from fp_flight.fp.viewpoints import Viewpoints, generate_viewpoints, viewpoints_in_crop
-from fp_flight.fp.worker import PrioritizerWorker
 
 __all__ = [
     "FrontierPrioritizer",
     "GainResult",
     "Merged",
     "Priorities",
-    "PrioritizerWorker",
     "SensorModel",
     "ViewpointSet",
     "Viewpoints",

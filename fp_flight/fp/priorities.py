@@ -30,7 +30,6 @@ class Priorities:
         labels: (N,) hard cluster of each viewpoint for the K-means ablation, else None.
         positions: (N, 3) the viewpoint positions this result refers to (a copy).
         latency_ms: wall time of the ``prioritize`` call, ms (perf counter, not mission time).
-        stamp_ns: mission time of the inputs when set by ``PrioritizerWorker``, else None.
     """
 
     joint: np.ndarray
@@ -45,7 +44,6 @@ class Priorities:
     labels: np.ndarray | None
     positions: np.ndarray
     latency_ms: float = 0.0
-    stamp_ns: int | None = None
 
     @cached_property
     def responsibilities(self) -> np.ndarray:

@@ -5,9 +5,9 @@ import pytest
 
 from fp_flight.control.search import CostField
 from fp_flight.fp.gain import SensorModel, gain_in_crop, unknown_blocks
-from fp_flight.fp.synthetic import partial_forest, simple_frontiers
 from fp_flight.fp.viewpoints import viewpoints_in_crop
 from fp_flight.mission import SensorConfig
+from tests.fixtures.synthetic_forest import partial_forest, simple_frontiers
 
 FREE, OCCUPIED, UNKNOWN = 1, 2, 0
 O = np.zeros(3)

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from fp_flight.fp.synthetic import partial_forest, simple_frontiers
 from fp_flight.fp.viewpoints import viewpoints_in_crop
+from tests.fixtures.synthetic_forest import partial_forest, simple_frontiers
 
 FREE, OCCUPIED, UNKNOWN = 1, 2, 0
 ORIGIN = np.zeros(3)

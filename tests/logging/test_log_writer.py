@@ -15,7 +15,7 @@ import pytest
 
 from fp_flight.logging import LogReader, LogWriter, topics, unpack_points
 from fp_flight.logging.schemas import SCHEMAS
-from fp_flight.logging.synthetic import SyntheticFlight, write_synthetic_log
+from tests.fixtures.synthetic_log import SyntheticFlight, write_synthetic_log
 
 
 @pytest.fixture(scope="module")

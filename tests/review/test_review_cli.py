@@ -13,8 +13,8 @@ import pytest
 
 from fp_flight.errors import BadInput
 from fp_flight.logging import LogWriter
-from fp_flight.logging.synthetic import SyntheticFlight, write_synthetic_log
 from fp_flight.review.cli import review_logs
+from tests.fixtures.synthetic_log import SyntheticFlight, write_synthetic_log
 
 ROOT = Path(__file__).resolve().parents[2]
 
