@@ -21,8 +21,8 @@ from fp_flight.comms.setup import agent_status, comms_for_mission
 from fp_flight.comms.team import (
     CommsConfig,
     DeltaMerged,
-    LinkStats,
     PeerKind,
+    PeerLinkStats,
     PeerMessage,
     PeerState,
     TeamComms,
@@ -30,7 +30,7 @@ from fp_flight.comms.team import (
 from fp_flight.comms.wire import DropReason, MsgType, ReplayWindow, open_datagram, seal
 
 __all__ = [
-    "CommsConfig", "DeltaMerged", "DropReason", "LinkStats", "MsgType", "PeerKind",
+    "CommsConfig", "DeltaMerged", "DropReason", "MsgType", "PeerKind", "PeerLinkStats",
     "PeerMessage", "PeerState", "PeerStatus", "PeerTarget", "ReplayWindow", "TeamComms",
     "agent_status", "comms_for_mission", "open_datagram", "seal",
 ]

@@ -153,7 +153,7 @@ class PeerMessage:
 
 
 @dataclass
-class LinkStats:
+class PeerLinkStats:
     """Cumulative counters of one link (peer label ``uav{j}``, an address for peers not
     yet heard, or ``unauthenticated``); ``dropped`` by reason."""
 
@@ -254,7 +254,7 @@ class TeamComms:
         self._fastest: dict[int, int] = {}  # per sender, min(receive time - stamp), ns
         self._reasm = Reassembler(int(cfg.reassembly_timeout_s * NS_PER_S))
         self._cuts: dict[tuple[int, int], _CutIn] = {}
-        self._stats: dict[str, LinkStats] = {}
+        self._stats: dict[str, PeerLinkStats] = {}
         self._status: PeerStatus | None = None
         self._next_status_ns = now
         self._vp_queue: deque[bytes] = deque()
@@ -355,7 +355,7 @@ class TeamComms:
         self._pump(now)
         return out
 
-    def stats(self) -> list[LinkStats]:
+    def stats(self) -> list[PeerLinkStats]:
         """Per-link counters, sorted by label."""
         return [self._stats[k] for k in sorted(self._stats)]
 
@@ -376,10 +376,10 @@ class TeamComms:
                       if p.last_heard_ns is not None and not p.alive)
 
     # ------------------------------------------------------------------ receiving
-    def _link(self, label: str) -> LinkStats:
+    def _link(self, label: str) -> PeerLinkStats:
         s = self._stats.get(label)
         if s is None:
-            s = self._stats[label] = LinkStats(label)
+            s = self._stats[label] = PeerLinkStats(label)
         return s
 
     def _drop(self, label: str, reason: DropReason | str, n: int = 1) -> None:
