@@ -12,12 +12,12 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from emulator.autopilot.mav import mavlink
+from emulator.clock import NS_PER_S
 
 if TYPE_CHECKING:
     from emulator.autopilot.vehicle import Vehicle
 
 M = mavlink
-NS = 1_000_000_000
 UINT16_MAX = 65535
 INT16_MAX = 32767
 
@@ -208,7 +208,7 @@ class StreamScheduler:
     """Per-message stream intervals on the vehicle clock (ns); 0 or absent = off."""
 
     def __init__(self, default_rates_hz: dict[int, float]) -> None:
-        self.defaults = {mid: int(NS / hz) for mid, hz in default_rates_hz.items() if hz > 0}
+        self.defaults = {mid: int(NS_PER_S / hz) for mid, hz in default_rates_hz.items() if hz > 0}
         self.period: dict[int, int] = dict(self.defaults)
         self.next_due: dict[int, int] = {}
         self._earliest = 0

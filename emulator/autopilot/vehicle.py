@@ -40,9 +40,9 @@ from emulator.autopilot.mav import (
 from emulator.autopilot.params import ParamStore
 from emulator.autopilot.setpoints import Target
 from emulator.autopilot.telemetry import StreamScheduler, TelemetryBuilder
+from emulator.clock import NS_PER_S
 
 M = mavlink
-NS = 1_000_000_000
 CRASH_IMPACT_M_S = 3.0
 """Vertical speed (m/s) at ground contact above which a falling vehicle is wrecked."""
 ARMED_GROUND_CURRENT_A = 4.0
@@ -321,13 +321,13 @@ class Vehicle:
         """PX4: setpoints fresh (within COM_OF_LOSS_T) and streaming long enough."""
         if self._sp_last_ns is None or self._sp_first_ns is None:
             return False
-        fresh = now - self._sp_last_ns <= self.params["COM_OF_LOSS_T"] * NS
-        long_enough = now - self._sp_first_ns >= self.config.offboard_min_stream_s * NS
+        fresh = now - self._sp_last_ns <= self.params["COM_OF_LOSS_T"] * NS_PER_S
+        long_enough = now - self._sp_first_ns >= self.config.offboard_min_stream_s * NS_PER_S
         return fresh and long_enough
 
     def setpoint_received(self, now: int) -> None:
         """Track the setpoint stream (for OFFBOARD entry and loss detection)."""
-        gap = self.params["COM_OF_LOSS_T"] * NS if self.rules.name == "px4" else NS
+        gap = self.params["COM_OF_LOSS_T"] * NS_PER_S if self.rules.name == "px4" else NS_PER_S
         if self._sp_last_ns is None or now - self._sp_last_ns > gap:
             self._sp_first_ns = now
         self._sp_last_ns = now
@@ -401,7 +401,7 @@ class Vehicle:
 
     # ---------------------------------------------------------------------- inside --
     def _signing_ts(self) -> int:
-        unix = self._epoch_unix_s + self.clock.now_ns() / NS
+        unix = self._epoch_unix_s + self.clock.now_ns() / NS_PER_S
         return int((unix - SIGNING_EPOCH_UNIX_S) * 100_000)
 
     def _new_parser(self) -> M.MAVLink:
@@ -573,7 +573,7 @@ class Vehicle:
         p, b = self.params, self.mode.behaviour
         # PX4 offboard loss -> hold, then the COM_OBL_RC_ACT action after COM_FAIL_ACT_T
         if b == "offboard" and self.rules.name == "px4":
-            if self._sp_last_ns is None or now - self._sp_last_ns > p["COM_OF_LOSS_T"] * NS:
+            if self._sp_last_ns is None or now - self._sp_last_ns > p["COM_OF_LOSS_T"] * NS_PER_S:
                 self.counters.offboard_losses += 1
                 self.failsafe_active = True
                 self.set_mode(self.rules.by_name["AUTO.LOITER"], "failsafe")
@@ -581,10 +581,10 @@ class Vehicle:
                 self.event("failsafe", "offboard control signal lost: holding")
                 act = commands.px4_offboard_loss_action(int(p["COM_OBL_RC_ACT"]))
                 if act != "hold":
-                    self._pending_failsafe = (now + int(p["COM_FAIL_ACT_T"] * NS), act)
+                    self._pending_failsafe = (now + int(p["COM_FAIL_ACT_T"] * NS_PER_S), act)
         # ArduCopter GUID_TIMEOUT: velocity/acceleration targets expire, the vehicle stops
         if b == "guided" and self.target is not None and self.target.is_rate_target:
-            if now - self.target.t_ns > p["GUID_TIMEOUT"] * NS:
+            if now - self.target.t_ns > p["GUID_TIMEOUT"] * NS_PER_S:
                 self.counters.guided_timeouts += 1
                 self.target = None
                 self.hold_here()
@@ -600,7 +600,7 @@ class Vehicle:
             if self._landed_since_ns is None:
                 self._landed_since_ns = now
             limit = self.rules.auto_disarm_s(p, b, self.took_off)
-            if limit > 0 and now - self._landed_since_ns >= limit * NS:
+            if limit > 0 and now - self._landed_since_ns >= limit * NS_PER_S:
                 self.disarm("auto-disarm after landing" if self.took_off
                             else "auto-disarm: no takeoff")
         elif not self.landed:
@@ -612,7 +612,7 @@ class Vehicle:
         if last is None or self.gcs_lost or not self.armed or self.landed:
             return
         timeout, act = commands.gcs_loss_rule(self)
-        if act is not None and now - last > timeout * NS:
+        if act is not None and now - last > timeout * NS_PER_S:
             self.gcs_lost = True
             commands.run_failsafe_action(self, act, "GCS link lost")
 
