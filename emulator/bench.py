@@ -31,7 +31,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from emulator.cli import UsageError
+from emulator.errors import UsageError
 
 DENSITIES = ("sparse", "mid", "dense", "multi")
 TEAMS = (1, 3, 4, 6, 8, 10)

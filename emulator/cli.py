@@ -8,9 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-
-class UsageError(ValueError):
-    """Bad input to the emulator; printed as one line, exit code 2."""
+from emulator.errors import UsageError
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from emulator.autopilot import Vehicle, VehicleConfig
-from emulator.cli import UsageError
 from emulator.clock import SimClock
+from emulator.errors import UsageError
 from emulator.radio import RadioModel, RadioRelay
 from emulator.sensors import Lidar, LidarConfig
 from emulator.world import GroundTruth, World, WorldError, make_world
