@@ -46,17 +46,31 @@ def _arr(rows: list[tuple[float, ...]], width: int) -> np.ndarray:
 
 @dataclass
 class Limits:
-    """Limits and targets the review checks against (from /mission or the metadata)."""
+    """Limits and targets the review checks against (m, m/s, m/s^2, world ENU bounds) and
+    where they came from: the log's ``/mission`` message (every log written by the
+    lockstep, real-time and ``fp-flight fly`` runs), else the mission in the metadata record
+    (``fly`` logs written before ``fly`` logged ``/mission``), else the mission model's
+    defaults (:func:`Limits.of`)."""
 
-    v_max: float = 1.0
-    a_max: float = 1.0
-    min_separation: float = 1.5
-    coverage_target: float = 0.95
-    bounds_min: tuple[float, ...] = (0.0, 0.0, 0.0)
-    bounds_max: tuple[float, ...] = (50.0, 50.0, 2.5)
-    planner: str = ""
-    fp: bool | None = None
-    source: str = "defaults"
+    v_max: float
+    a_max: float
+    min_separation: float
+    coverage_target: float
+    bounds_min: tuple[float, ...]
+    bounds_max: tuple[float, ...]
+    planner: str
+    fp: bool | None
+    source: str
+
+    @classmethod
+    def of(cls, mission: Mission, source: str) -> Limits:
+        """The limits of a mission model."""
+        lo, hi = mission.world.bounds()
+        return cls(v_max=mission.limits.v_max, a_max=mission.limits.a_max,
+                   min_separation=mission.limits.min_separation,
+                   coverage_target=mission.success.coverage, bounds_min=tuple(lo),
+                   bounds_max=tuple(hi), planner=mission.planner.kind, fp=mission.planner.fp,
+                   source=source)
 
 
 @dataclass
@@ -136,28 +150,31 @@ def _metadata_mission(meta: dict[str, str]) -> Mission | None:
         return None
 
 
+def _defaults(source: str) -> Limits:
+    lim = Limits.of(Mission(), source)
+    lim.planner, lim.fp = "", None
+    return lim
+
+
 def _limits(mission_msg: dict[str, Any] | None, meta: dict[str, str]) -> Limits:
-    if mission_msg:
-        lim = Limits(source="/mission")
-        try:
-            for key in ("v_max", "a_max", "min_separation", "coverage_target"):
-                if mission_msg.get(key) is not None:
-                    setattr(lim, key, _num(mission_msg[key]))
-            for key in ("bounds_min", "bounds_max"):
-                if mission_msg.get(key):
-                    setattr(lim, key, _vec(mission_msg[key]))
-        except (ValueError, TypeError):
-            return Limits(source="defaults (unreadable /mission)")
-        lim.planner = str(mission_msg.get("planner", ""))
-        lim.fp = bool(mission_msg["fp"]) if "fp" in mission_msg else None
-        return lim
-    m = _metadata_mission(meta)
-    if m is not None:
-        lo, hi = m.world.bounds()
-        return Limits(m.limits.v_max, m.limits.a_max, m.limits.min_separation,
-                      m.success.coverage, lo, hi, m.planner.kind, m.planner.fp,
-                      "metadata mission")
-    return Limits()
+    """The limits of the ``/mission`` message, else the metadata mission, else the mission
+    model's defaults (planner and FP then unknown: "" and None)."""
+    if not mission_msg:
+        m = _metadata_mission(meta)
+        return Limits.of(m, "metadata mission") if m is not None else _defaults("defaults")
+    lim = Limits.of(Mission(), "/mission")
+    try:
+        for key in ("v_max", "a_max", "min_separation", "coverage_target"):
+            if mission_msg.get(key) is not None:
+                setattr(lim, key, _num(mission_msg[key]))
+        for key in ("bounds_min", "bounds_max"):
+            if mission_msg.get(key):
+                setattr(lim, key, _vec(mission_msg[key]))
+    except (ValueError, TypeError):
+        return _defaults("defaults (unreadable /mission)")
+    lim.planner = str(mission_msg.get("planner", ""))
+    lim.fp = bool(mission_msg["fp"]) if "fp" in mission_msg else None
+    return lim
 
 
 def load_flight(path: str | Path) -> Flight:
