@@ -1,6 +1,6 @@
 """fp-flight: multi-drone frontier exploration with Frontier Prioritization (FP).
 
-Rooms (see DESIGN.md): ``vehicle`` (MAVLink link), ``perception`` (KISS-ICP odometry,
+Rooms (see docs/architecture.md): ``vehicle`` (MAVLink link), ``perception`` (KISS-ICP odometry,
 voxel map, frontiers), ``fp`` (the paper's viewpoint processor), ``planners``,
 ``control``, ``comms``, ``logging``, ``review``; ``agent`` joins them on the drone.
 """
