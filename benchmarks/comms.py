@@ -64,8 +64,10 @@ def _us(fn: Callable[[], object], n: int = 2000) -> float:
 
 
 def bench_messages() -> None:
-    status = PeerStatus(np.array([1.0, 2.0, 1.5]), np.array([0.5, 0.0, 0.0]), 30.0, "ready",
-                        np.array([5.0, 5.0, 1.5]), 1234, False, {1: 100, 2: 200, 3: 300})
+    status = PeerStatus(position=np.array([1.0, 2.0, 1.5]), velocity=np.array([0.5, 0.0, 0.0]),
+                        yaw_deg=30.0, phase="ready", target=np.array([5.0, 5.0, 1.5]),
+                        map_version=1234, exploring_done=False,
+                        acks={1: 100, 2: 200, 3: 300})
     sp = encode_status(status)
     chunk = bytes(1400 - OVERHEAD)
     rng = np.random.default_rng(0)

@@ -136,8 +136,9 @@ def decode_status(b: bytes) -> PeerStatus:
         raise ValueError("status has non-finite numbers")
     if version < 0 or any(v < 0 for v in acks.values()):
         raise ValueError("status has a negative version")
-    return PeerStatus(arr[:3], arr[3:6], float(arr[6]), phase, target, int(version),
-                      bool(flags & _DONE), acks, partial)
+    return PeerStatus(position=arr[:3], velocity=arr[3:6], yaw_deg=float(arr[6]), phase=phase,
+                      target=target, map_version=int(version),
+                      exploring_done=bool(flags & _DONE), acks=acks, partial=partial)
 
 
 def encode_target(t: PeerTarget) -> bytes:
@@ -188,7 +189,8 @@ def decode_chunk(b: bytes) -> tuple[ChunkHead, bytes]:
     if len(b) < CHUNK_HEAD.size:
         raise ValueError("chunk too short")
     kind, blob, part, n_parts, index, count, base, cut = CHUNK_HEAD.unpack_from(b)
-    h = ChunkHead(BlobKind(kind), blob, part, n_parts, index, count, base, cut)
+    h = ChunkHead(kind=BlobKind(kind), blob_id=blob, part=part, n_parts=n_parts, index=index,
+                  count=count, base=base, cut=cut)
     if not (part < n_parts and index < count) or base < 0 or cut < base:
         raise ValueError("chunk header out of range")
     return h, b[CHUNK_HEAD.size:]
