@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from emulator.autopilot import setpoints
+from emulator.autopilot.acks import ACCEPTED, DENIED, FAILED, UNSUPPORTED, refuse
 from emulator.autopilot.geo import geodetic_to_enu
 from emulator.autopilot.mav import mavlink
 
@@ -15,10 +16,6 @@ if TYPE_CHECKING:
     from emulator.autopilot.vehicle import Vehicle
 
 M = mavlink
-ACCEPTED = M.MAV_RESULT_ACCEPTED
-UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
-DENIED = M.MAV_RESULT_DENIED
-FAILED = M.MAV_RESULT_FAILED
 FORCE_MAGIC = 21196
 _GLOBAL_INT_FRAMES = {M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
                       M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
@@ -35,49 +32,6 @@ class Cmd:
 
 
 # ------------------------------------------------------------------ failsafe rules --
-def px4_offboard_loss_action(com_obl_rc_act: int) -> str:
-    """COM_OBL_RC_ACT after the hold: position/altitude/manual modes need RC, which the
-    emulator never has, so they fall back to land (as PX4 does without RC)."""
-    return {3: "rtl", 4: "land", 5: "hold", 6: "terminate", 7: "disarm"}.get(
-        com_obl_rc_act, "land")
-
-
-def battery_level(v: Vehicle) -> int:
-    """0 ok, 1 low, 2 critical, 3 emergency (PX4 by fraction, ArduPilot by rest voltage)."""
-    b, p = v.battery, v.params
-    if v.rules.name == "px4":
-        r = b.remaining
-        return 3 if r < p["BAT_EMERGEN_THR"] else 2 if r < p["BAT_CRIT_THR"] else \
-            1 if r < p["BAT_LOW_THR"] else 0
-    rest = b.cells * (b.v_empty + (b.v_full - b.v_empty) * b.remaining)
-    crt, low = p["BATT_CRT_VOLT"], p["BATT_LOW_VOLT"]
-    return 2 if crt > 0 and rest < crt else 1 if low > 0 and rest < low else 0
-
-
-def battery_action(v: Vehicle, level: int) -> str | None:
-    """The failsafe action for a newly reached battery level, if any."""
-    p = v.params
-    if v.rules.name == "px4":
-        act = int(p["COM_LOW_BAT_ACT"])
-        if level == 2 and act in (1, 3):
-            return "rtl"
-        if (level == 2 and act == 2) or (level == 3 and act in (2, 3)):
-            return "land"
-        return None
-    code = int(p["BATT_FS_LOW_ACT"] if level == 1 else p["BATT_FS_CRT_ACT"])
-    return {1: "land", 2: "rtl", 3: "rtl", 4: "rtl", 5: "terminate"}.get(code)
-
-
-def gcs_loss_rule(v: Vehicle) -> tuple[float, str | None]:
-    """(timeout s, action or None) for a lost ground-station heartbeat."""
-    p = v.params
-    if v.rules.name == "px4":
-        act = {1: "hold", 2: "rtl", 3: "land"}.get(int(p["NAV_DLL_ACT"]))
-        return p["COM_DL_LOSS_T"], act
-    act = {1: "rtl", 2: "rtl", 3: "rtl", 4: "land", 5: "land"}.get(int(p["FS_GCS_ENABLE"]))
-    return p["FS_GCS_TIMEOUT"], act
-
-
 def run_failsafe_action(v: Vehicle, action: str, why: str) -> None:
     """Execute a failsafe action (land, rtl, hold, terminate, disarm) and report it."""
     v.failsafe_active = True
@@ -86,26 +40,10 @@ def run_failsafe_action(v: Vehicle, action: str, why: str) -> None:
     if action in ("terminate", "disarm"):
         v.disarm(f"failsafe {action}")
         return
-    v.set_mode(_mode_for(v, action), "failsafe")
-
-
-def _mode_for(v: Vehicle, behaviour: str):
-    """The flavour's canonical mode for a behaviour (AUTO.LOITER / LOITER for hold)."""
-    names = {"px4": {"hold": "AUTO.LOITER", "land": "AUTO.LAND", "rtl": "AUTO.RTL",
-                     "takeoff": "AUTO.TAKEOFF", "offboard": "OFFBOARD"},
-             "ardupilot": {"hold": "LOITER", "land": "LAND", "rtl": "RTL",
-                           "guided": "GUIDED"}}
-    return v.rules.by_name[names[v.rules.name][behaviour]]
+    v.set_mode(v.rules.mode_for(action), "failsafe")
 
 
 # ---------------------------------------------------------------------- commands --
-def _refuse(v: Vehicle, text: str, result: int | None = None) -> int:
-    v.counters.commands_denied += 1
-    v.statustext(M.MAV_SEVERITY_CRITICAL, text)
-    v.event("denied", text)
-    return v.rules.denied_result if result is None else result
-
-
 def request_mode(v: Vehicle, spec, cause: str = "command") -> tuple[int, str | None]:
     """Validate and enter a mode. Returns (MAV_RESULT, refusal text or None)."""
     now = v.clock.now_ns()
@@ -124,16 +62,14 @@ def request_mode(v: Vehicle, spec, cause: str = "command") -> tuple[int, str | N
 def arm_refusal(v: Vehicle) -> str | None:
     """Why pre-arm checks refuse arming now, or None (checks honour ARMING_CHECK and
     COM_RC_IN_MODE)."""
-    p = v.params
+    p, rules = v.params, v.rules
     if not v.mode.armable:
         return f"mode {v.mode.name} not armable"
-    if v.rules.name == "ardupilot" and p["ARMING_CHECK"] == 0:
+    if not rules.arming_checks_enabled(p):
         return None
-    if v.mode.needs_pilot and not v.rc_connected and not (
-            v.rules.name == "px4" and p["COM_RC_IN_MODE"] == 4):
-        return "RC not found" if v.rules.name == "ardupilot" else \
-            "no manual control input"
-    if battery_level(v) >= (2 if v.rules.name == "px4" else 1):
+    if v.mode.needs_pilot and not v.rc_connected and rules.pilot_required(p):
+        return rules.no_pilot_refusal
+    if rules.battery_level(v.battery, p) >= rules.arm_refused_battery_level:
         return "battery low"
     if v.mode.behaviour == "offboard" and not v.offboard_signal_ok(v.clock.now_ns()):
         return "offboard signal lost"
@@ -146,18 +82,18 @@ def _arm_disarm(v: Vehicle, c: Cmd) -> int:
         if v.armed:
             return ACCEPTED
         if v.crashed:
-            return _refuse(v, v.rules.arm_statustext_prefix + "crash detected")
-        why = None if force and v.rules.name == "px4" else arm_refusal(v)
-        if force and v.rules.name == "ardupilot" and why and not why.startswith("mode"):
+            return refuse(v, v.rules.arm_statustext_prefix + "crash detected")
+        why = arm_refusal(v)
+        if force and why and v.rules.force_arm_overrides(why):
             why = None
         if why:
-            return _refuse(v, v.rules.arm_statustext_prefix + why)
+            return refuse(v, v.rules.arm_statustext_prefix + why)
         v.arm()
         return ACCEPTED
     if not v.armed:
         return ACCEPTED
     if not v.landed and not force:
-        return _refuse(v, "Disarming denied: not landed")
+        return refuse(v, "Disarming denied: not landed")
     v.disarm("command" + (" (forced)" if force else ""))
     return ACCEPTED
 
@@ -166,67 +102,38 @@ def _set_mode_cmd(v: Vehicle, c: Cmd) -> int:
     spec = v.rules.decode_set_mode(c.p[0], c.p[1], c.p[2])
     if spec is None:
         v.counters.out_of_range += 1
-        return _refuse(v, f"unknown mode {c.p[0]:.0f}/{c.p[1]:.0f}/{c.p[2]:.0f}",
+        return refuse(v, f"unknown mode {c.p[0]:.0f}/{c.p[1]:.0f}/{c.p[2]:.0f}",
                        M.MAV_RESULT_DENIED)
     result, why = request_mode(v, spec)
     if why:
-        return _refuse(v, why, result)
+        return refuse(v, why, result)
     return result
 
 
 def _takeoff(v: Vehicle, c: Cmd) -> int:
-    p7 = c.p[6]
     if v.crashed:
-        return _refuse(v, "crash detected")
-    if v.rules.name == "px4":
-        if math.isfinite(p7):
-            rel = p7 - v.home_geodetic[2] if c.frame not in (
-                M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) else p7
-        else:
-            rel = v.params["MIS_TAKEOFF_ALT"]
-        if not 0.0 < rel <= 1000.0:
-            v.counters.out_of_range += 1
-            return _refuse(v, f"Takeoff denied: altitude {rel:.1f} m", DENIED)
-        v.takeoff_alt = rel
-        v.set_mode(v.rules.by_name["AUTO.TAKEOFF"], "command")
-        v.takeoff_alt = rel
-        v.hold_at(v.state.pos)
-        return ACCEPTED
-    # ArduCopter: only armed, in GUIDED, and on the ground
-    if v.mode.behaviour != "guided":
-        return _refuse(v, "Takeoff: mode not GUIDED", FAILED)
-    if not v.armed:
-        return _refuse(v, "Takeoff: not armed", FAILED)
-    if not v.landed:
-        return _refuse(v, "Takeoff: already flying", FAILED)
-    if not (math.isfinite(p7) and 0.0 < p7 <= 1000.0):
-        v.counters.out_of_range += 1
-        return _refuse(v, f"Takeoff: bad altitude {p7}", FAILED)
-    v.target = None
-    v.hold_at(v.state.pos)
-    v.takeoff_alt = p7
-    v.event("takeoff", f"takeoff to {p7:.1f} m")
-    return ACCEPTED
+        return refuse(v, "crash detected")
+    return v.rules.takeoff(v, c.p[6], c.frame)
 
 
 def _land(v: Vehicle, c: Cmd) -> int:
     if v.crashed:
-        return _refuse(v, "crash detected")
-    v.set_mode(_mode_for(v, "land"), "command")
+        return refuse(v, "crash detected")
+    v.set_mode(v.rules.mode_for("land"), "command")
     return ACCEPTED
 
 
 def _rtl(v: Vehicle, c: Cmd) -> int:
     if v.crashed:
-        return _refuse(v, "crash detected")
-    v.set_mode(_mode_for(v, "rtl"), "command")
+        return refuse(v, "crash detected")
+    v.set_mode(v.rules.mode_for("rtl"), "command")
     return ACCEPTED
 
 
 def _hold(v: Vehicle, c: Cmd) -> int:
     if c.command == M.MAV_CMD_DO_PAUSE_CONTINUE and c.p[0] > 0.5:
         return ACCEPTED  # continue: nothing to continue without a mission
-    v.set_mode(_mode_for(v, "hold"), "command")
+    v.set_mode(v.rules.mode_for("hold"), "command")
     return ACCEPTED
 
 
@@ -249,7 +156,7 @@ def _reposition(v: Vehicle, c: Cmd) -> int:
         v.counters.out_of_range += 1
         return DENIED
     if v.landed or not v.armed:
-        return _refuse(v, "Reposition denied: not flying")
+        return refuse(v, "Reposition denied: not flying")
     e, n, u = geodetic_to_enu(v.config.geodetic_origin, lat, lon,
                               alt if math.isfinite(alt) else 0.0)
     h = v.config.home_enu
@@ -259,7 +166,7 @@ def _reposition(v: Vehicle, c: Cmd) -> int:
         z = -alt
     else:
         z = -(u - h[2])
-    spec = _mode_for(v, "hold") if v.rules.name == "px4" else v.rules.by_name["GUIDED"]
+    spec = v.rules.mode_for(v.rules.reposition_behaviour)
     if v.mode.name != spec.name:
         v.set_mode(spec, "command")
     v.target = None
@@ -324,7 +231,7 @@ def _home(v: Vehicle, c: Cmd) -> tuple[int, object]:
 
 
 def _mission_start(v: Vehicle, c: Cmd) -> int:
-    return _refuse(v, "Mission start denied: no mission")
+    return refuse(v, "Mission start denied: no mission")
 
 
 _COMMANDS = {
@@ -384,18 +291,14 @@ def _on_command_int(v: Vehicle, m) -> None:
 def _on_set_mode(v: Vehicle, m) -> None:
     """Legacy SET_MODE message: custom_mode carries the whole mode; ACK'd as command 11."""
     v.counters.commands += 1
-    if v.rules.name == "px4":
-        main, sub = (m.custom_mode >> 16) & 0xFF, (m.custom_mode >> 24) & 0xFF
-        spec = v.rules.decode_set_mode(m.base_mode, main, sub)
-    else:
-        spec = v.rules.decode_set_mode(m.base_mode, m.custom_mode, 0)
+    spec = v.rules.decode_set_mode_message(m.base_mode, m.custom_mode)
     if spec is None:
         v.counters.out_of_range += 1
         result = DENIED
     else:
         result, why = request_mode(v, spec)
         if why:
-            result = _refuse(v, why, result)
+            result = refuse(v, why, result)
     v.send(M.MAVLink_command_ack_message(M.MAVLINK_MSG_ID_SET_MODE, result, 0, 0,
                                          m.get_srcSystem(), m.get_srcComponent()))
 
@@ -407,23 +310,18 @@ def _apply_target(v: Vehicle, t: setpoints.Target) -> None:
         v.counters.setpoints_ignored += 1
         return
     v.setpoint_received(now)
-    b = v.mode.behaviour
-    if v.rules.name == "px4":
-        v.target = t  # kept while not in OFFBOARD too: PX4 flies the latest one on entry
-        if b != "offboard":
-            v.counters.setpoints_ignored += 1
+    if v.rules.setpoint_flies(v):
+        v.target = t
         return
-    # ArduCopter GUIDED: targets only fly once airborne after a takeoff
-    if b != "guided" or not v.armed or v.landed or v.taking_off:
-        v.counters.setpoints_ignored += 1
-        return
-    v.target = t
+    v.counters.setpoints_ignored += 1
+    if v.rules.keeps_ignored_setpoints:
+        v.target = t  # kept while it cannot fly too (PX4 flies the latest one on entry)
 
 
 def _on_local_ned(v: Vehicle, m) -> None:
     try:
         t = setpoints.from_local_ned(m, v.state, v.rules.set_position_frames,
-                                     v.rules.name == "ardupilot", v.clock.now_ns())
+                                     v.rules.relative_body_yaw, v.clock.now_ns())
     except setpoints.InvalidSetpoint:
         v.counters.out_of_range += 1
         return

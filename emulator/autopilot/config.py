@@ -5,7 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from emulator.autopilot.flavors import FLAVORS
+
 Flavor = Literal["px4", "ardupilot"]
+"""A key of ``flavors.FLAVORS`` (checked by a test)."""
 
 PX4_SITL_ORIGIN = (47.397742, 8.545594, 488.0)
 """Geodetic origin (lat deg, lon deg, alt m AMSL) of the world frame, as PX4 SITL uses."""
@@ -50,8 +53,9 @@ class VehicleConfig:
     """Parameter overrides applied at boot, by name (e.g. ``{"MPC_XY_VEL_MAX": 1.0}``)."""
 
     def __post_init__(self) -> None:
-        if self.flavor not in ("px4", "ardupilot"):
-            raise ValueError(f"flavor must be 'px4' or 'ardupilot', not {self.flavor!r}")
+        if self.flavor not in FLAVORS:
+            names = " or ".join(repr(name) for name in FLAVORS)
+            raise ValueError(f"flavor must be {names}, not {self.flavor!r}")
         if not 1 <= self.system_id <= 255:
             raise ValueError(f"system_id must be 1..255, not {self.system_id}")
         if not 1 <= self.component_id <= 255:

@@ -64,7 +64,7 @@ def _on_param_set(v: Vehicle, m) -> None:
 
 def _mission_count(v: Vehicle, mission_type: int) -> int:
     """Items the vehicle holds: none, except ArduPilot's home at seq 0 of the mission."""
-    return 1 if v.rules.name == "ardupilot" and mission_type == M.MAV_MISSION_TYPE_MISSION else 0
+    return 1 if v.rules.mission_holds_home and mission_type == M.MAV_MISSION_TYPE_MISSION else 0
 
 
 def _on_mission_request_list(v: Vehicle, m) -> None:
@@ -114,7 +114,7 @@ def _on_timesync(v: Vehicle, m) -> None:
 
 
 def _on_request_data_stream(v: Vehicle, m) -> None:
-    streams = getattr(v.rules, "data_streams", None)
+    streams = v.rules.data_streams
     if streams is None:
         v.counters.unsupported_message += 1
         return

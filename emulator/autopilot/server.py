@@ -1,10 +1,11 @@
 """``fp-emulator serve``: N emulated autopilots on real sockets, in (scaled) real time.
 
-PX4 flavour: vehicle i owns a UDP socket on 127.0.0.1 (ephemeral port), sends to
-127.0.0.1:(base_port + i) (default 14540 + i, where MAVSDK's ``udpin://0.0.0.0:14540``
-listens) and replies to whoever last talked to it. ArduPilot flavour: vehicle i is a TCP
-server on 127.0.0.1:(base_port + 10 i) (default 5760 + 10 i); several clients may connect,
-each gets the full telemetry and has its own parser.
+Each flavour names its SITL port convention (``FlavorRules.base_port``, ``port_stride``,
+``transport``). PX4 (udp): vehicle i owns a UDP socket on 127.0.0.1 (ephemeral port),
+sends to 127.0.0.1:(base_port + i) (default 14540 + i, where MAVSDK's
+``udpin://0.0.0.0:14540`` listens) and replies to whoever last talked to it. ArduPilot
+(tcp): vehicle i is a TCP server on 127.0.0.1:(base_port + 10 i) (default 5760 + 10 i);
+several clients may connect, each gets the full telemetry and has its own parser.
 
 One thread, one ``selectors`` loop: sockets are drained as data arrives, and every tick
 (default 50 Hz wall) the fleet steps by the elapsed scaled time and queued bytes are sent.
@@ -23,13 +24,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from emulator.autopilot.config import Flavor, VehicleConfig
+from emulator.autopilot.flavors import FlavorRules, rules_for
 from emulator.autopilot.fleet import Fleet
 from emulator.autopilot.vehicle import Vehicle
 from emulator.clock import ScaledWallClock
 
 MAX_DATAGRAM = 1400
 MAX_TCP_BACKLOG_BYTES = 1 << 20
-DEFAULT_BASE_PORT = {"px4": 14540, "ardupilot": 5760}
 
 
 @dataclass(frozen=True)
@@ -59,18 +60,23 @@ class ServeOptions:
             raise ValueError(f"--duration must be > 0, not {self.duration}")
         if not self.tick_hz > 0:
             raise ValueError("tick rate must be > 0")
-        span = self.vehicles if self.flavor == "px4" else 10 * (self.vehicles - 1) + 1
+        span = self.rules.port_stride * (self.vehicles - 1) + 1
         if not 1 <= self.port_base <= 65535 - span:
             raise ValueError(f"--base-port {self.port_base} leaves no room for "
                              f"{self.vehicles} vehicles")
 
     @property
+    def rules(self) -> FlavorRules:
+        """The flavour's rules (its port convention and transport)."""
+        return rules_for(self.flavor)
+
+    @property
     def port_base(self) -> int:
-        return DEFAULT_BASE_PORT[self.flavor] if self.base_port is None else self.base_port
+        return self.rules.base_port if self.base_port is None else self.base_port
 
     def port(self, i: int) -> int:
         """The UDP destination (PX4) or TCP listen port (ArduPilot) of vehicle i (0-based)."""
-        return self.port_base + (i if self.flavor == "px4" else 10 * i)
+        return self.rules.port(self.port_base, i)
 
 
 class UdpLink:
@@ -239,9 +245,10 @@ class Server:
         self.stats = ServerStats()
         self._stop = threading.Event()
         self._out = out or (lambda s: print(s, flush=True))
+        udp = opts.rules.transport == "udp"
         try:
             for i, v in enumerate(self.fleet.vehicles):
-                if opts.flavor == "px4":
+                if udp:
                     link: UdpLink | TcpLink = UdpLink(v, opts.host, opts.port(i))
                     self.sel.register(link.sock, selectors.EVENT_READ, (link, "udp"))
                 else:
@@ -265,7 +272,7 @@ class Server:
         next_status = t0 + o.status_interval if o.status_interval > 0 else float("inf")
         last_ns = self.clock.now_ns()
         self._say(f"serving {o.vehicles} {o.flavor} vehicle(s), "
-                  + ("udp to " if o.flavor == "px4" else "tcp on ")
+                  + ("udp to " if o.rules.transport == "udp" else "tcp on ")
                   + f"{o.host}:{o.port(0)}" + (f"..{o.port(o.vehicles - 1)}"
                                                 if o.vehicles > 1 else "")
                   + f", speedup {o.speedup:g}")

@@ -189,8 +189,7 @@ class TelemetryBuilder:
 
     def autopilot_version(self) -> Fields:
         v = self.v
-        uid = 0x4650_0000_0000_0000 | (v.config.system_id << 8) | (0 if v.rules.name == "px4"
-                                                                     else 1)
+        uid = 0x4650_0000_0000_0000 | (v.config.system_id << 8) | v.rules.uid_suffix
         return M.MAVLink_autopilot_version_message, (
             v.rules.capabilities, v.rules.flight_sw_version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
             0x1209, 0x5740, uid)

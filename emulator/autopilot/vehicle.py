@@ -22,7 +22,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from emulator.autopilot import commands, protocols
-from emulator.autopilot.battery import Battery
 from emulator.autopilot.config import VehicleConfig
 from emulator.autopilot.counters import Counters
 from emulator.autopilot.flavors import ModeSpec, rules_for
@@ -87,15 +86,14 @@ class Vehicle:
         self.clock = clock
         self.rules = rules_for(config.flavor)
         self.params = ParamStore(self.rules.params, self.rules.bytewise_params)
-        sysid_param = "MAV_SYS_ID" if config.flavor == "px4" else "SYSID_THISMAV"
-        self.params.set(sysid_param, config.system_id)
+        self.params.set(self.rules.sysid_param, config.system_id)
         for name, value in config.params.items():
             if name not in self.params or not self.params.set(name, float(value)):
                 raise ValueError(f"vehicle {config.system_id}: bad parameter override "
                                  f"{name}={value!r}")
         self.counters = Counters()
         self.rc_connected = config.rc_connected if config.rc_connected is not None \
-            else config.flavor == "ardupilot"
+            else self.rules.rc_connected_default
         self._sink = FrameSink()
         self._mav = new_mavlink(self._sink, config.system_id, config.component_id)
         self._parsers: dict[int, M.MAVLink] = {}
@@ -112,7 +110,8 @@ class Vehicle:
         self.wind = Wind((n, e, -u), config.wind_gust_std, config.seed)
         self._rng = random.Random(config.seed + 7919)
         self.home_geodetic = enu_to_geodetic(config.geodetic_origin, *config.home_enu)
-        self.battery = self._make_battery()
+        self.battery = self.rules.make_battery(self.params)
+        self.battery.remaining = config.battery_initial
         self.battery_level = 0
         self.mode: ModeSpec = self.rules.by_name[self.rules.initial_mode]
         self.armed = False
@@ -318,16 +317,16 @@ class Vehicle:
         return self.target.echo()
 
     def offboard_signal_ok(self, now: int) -> bool:
-        """PX4: setpoints fresh (within COM_OF_LOSS_T) and streaming long enough."""
+        """Setpoints fresh (PX4: within COM_OF_LOSS_T) and streaming long enough."""
         if self._sp_last_ns is None or self._sp_first_ns is None:
             return False
-        fresh = now - self._sp_last_ns <= self.params["COM_OF_LOSS_T"] * NS_PER_S
+        fresh = now - self._sp_last_ns <= self.rules.setpoint_loss_s(self.params) * NS_PER_S
         long_enough = now - self._sp_first_ns >= self.config.offboard_min_stream_s * NS_PER_S
         return fresh and long_enough
 
     def setpoint_received(self, now: int) -> None:
         """Track the setpoint stream (for OFFBOARD entry and loss detection)."""
-        gap = self.params["COM_OF_LOSS_T"] * NS_PER_S if self.rules.name == "px4" else NS_PER_S
+        gap = self.rules.setpoint_loss_s(self.params) * NS_PER_S
         if self._sp_last_ns is None or now - self._sp_last_ns > gap:
             self._sp_first_ns = now
         self._sp_last_ns = now
@@ -348,7 +347,7 @@ class Vehicle:
         if b == "land":
             self.land_xy = (s.pos[0], s.pos[1])
         if b == "takeoff" and self.takeoff_alt <= 0.0:
-            self.takeoff_alt = self.params["MIS_TAKEOFF_ALT"]
+            self.takeoff_alt = self.rules.default_takeoff_alt(self.params)
         if b == "rtl":
             self.rtl_phase = "climb"
         if old.name != spec.name:
@@ -362,7 +361,7 @@ class Vehicle:
         self._landed_since_ns = now
         self.hold_at(self.state.pos, self.state.yaw)
         if self.mode.behaviour == "takeoff" and self.takeoff_alt <= 0.0:
-            self.takeoff_alt = self.params["MIS_TAKEOFF_ALT"]
+            self.takeoff_alt = self.rules.default_takeoff_alt(self.params)
         self.event("arm", "armed")
 
     def disarm(self, cause: str) -> None:
@@ -412,16 +411,6 @@ class Vehicle:
             p.signing.allow_unsigned_callback = (
                 lambda _mav, msg_id: msg_id == M.MAVLINK_MSG_ID_RADIO_STATUS)
         return p
-
-    def _make_battery(self) -> Battery:
-        p = self.params
-        if self.rules.name == "px4":
-            b = Battery(p["BAT1_CAPACITY"], int(p["BAT1_N_CELLS"]), p["BAT1_V_CHARGED"],
-                        p["BAT1_V_EMPTY"])
-        else:
-            b = Battery(p["BATT_CAPACITY"], 4)
-        b.remaining = self.config.battery_initial
-        return b
 
     def _dispatch(self, m: M.MAVLink_message) -> None:
         c = self.counters
@@ -503,7 +492,7 @@ class Vehicle:
         hold = [self.hold_pos[0], self.hold_pos[1], -self.takeoff_alt]
         self.takeoff_alt = 0.0
         if self.mode.behaviour == "takeoff":
-            self.set_mode(self.rules.by_name["AUTO.LOITER"], "takeoff complete")
+            self.set_mode(self.rules.mode_for("hold"), "takeoff complete")
         self.hold_at(hold)
         self.event("takeoff", f"takeoff complete at {-hold[2]:.1f} m")
 
@@ -565,26 +554,26 @@ class Vehicle:
         else:
             v = self.state.vel
             cur = self.config.hover_current_a * (1.0 + 0.02 * (v[0] ** 2 + v[1] ** 2))
-        self.battery.capacity_mah = (self.params["BAT1_CAPACITY"] if self.rules.name == "px4"
-                                     else self.params["BATT_CAPACITY"])
+        self.battery.capacity_mah = self.params[self.rules.battery_capacity_param]
         self.battery.step(dt, cur)
 
     def _timers(self, now: int) -> None:
         p, b = self.params, self.mode.behaviour
         # PX4 offboard loss -> hold, then the COM_OBL_RC_ACT action after COM_FAIL_ACT_T
-        if b == "offboard" and self.rules.name == "px4":
-            if self._sp_last_ns is None or now - self._sp_last_ns > p["COM_OF_LOSS_T"] * NS_PER_S:
+        if b == "offboard":
+            loss_ns = self.rules.setpoint_loss_s(p) * NS_PER_S
+            if self._sp_last_ns is None or now - self._sp_last_ns > loss_ns:
                 self.counters.offboard_losses += 1
                 self.failsafe_active = True
-                self.set_mode(self.rules.by_name["AUTO.LOITER"], "failsafe")
+                self.set_mode(self.rules.mode_for("hold"), "failsafe")
                 self.statustext(M.MAV_SEVERITY_WARNING, "Failsafe activated: no offboard")
                 self.event("failsafe", "offboard control signal lost: holding")
-                act = commands.px4_offboard_loss_action(int(p["COM_OBL_RC_ACT"]))
+                act = self.rules.offboard_loss_action(p)
                 if act != "hold":
                     self._pending_failsafe = (now + int(p["COM_FAIL_ACT_T"] * NS_PER_S), act)
         # ArduCopter GUID_TIMEOUT: velocity/acceleration targets expire, the vehicle stops
         if b == "guided" and self.target is not None and self.target.is_rate_target:
-            if now - self.target.t_ns > p["GUID_TIMEOUT"] * NS_PER_S:
+            if now - self.target.t_ns > self.rules.guided_timeout_s(p) * NS_PER_S:
                 self.counters.guided_timeouts += 1
                 self.target = None
                 self.hold_here()
@@ -611,7 +600,7 @@ class Vehicle:
         last = self.last_gcs_heartbeat_ns
         if last is None or self.gcs_lost or not self.armed or self.landed:
             return
-        timeout, act = commands.gcs_loss_rule(self)
+        timeout, act = self.rules.gcs_loss_rule(self.params)
         if act is not None and now - last > timeout * NS_PER_S:
             self.gcs_lost = True
             commands.run_failsafe_action(self, act, "GCS link lost")
@@ -624,7 +613,7 @@ class Vehicle:
         self.last_gcs_heartbeat_ns = self.clock.now_ns()
 
     def _battery_failsafe(self) -> None:
-        level = commands.battery_level(self)
+        level = self.rules.battery_level(self.battery, self.params)
         if level <= self.battery_level:
             return
         self.battery_level = level
@@ -633,7 +622,7 @@ class Vehicle:
                         f"Battery {names[level]}: {self.battery.remaining * 100:.0f}% remaining")
         self.event("battery", f"battery {names[level]}")
         if self.armed and not self.landed:
-            act = commands.battery_action(self, level)
+            act = self.rules.battery_action(self.params, level)
             if act:
                 commands.run_failsafe_action(self, act, f"battery {names[level]}")
 

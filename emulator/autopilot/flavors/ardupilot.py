@@ -3,11 +3,17 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
+from emulator.autopilot.acks import ACCEPTED, FAILED, refuse
+from emulator.autopilot.battery import Battery
 from emulator.autopilot.flavors.base import FlavorRules, ModeSpec
 from emulator.autopilot.kinematics import Limits
 from emulator.autopilot.mav import mavlink
 from emulator.autopilot.params import ARDUCOPTER_PARAMS, ParamStore
+
+if TYPE_CHECKING:
+    from emulator.autopilot.vehicle import Vehicle
 
 _F = mavlink
 _CUSTOM = _F.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -23,19 +29,31 @@ class ArduCopterRules(FlavorRules):
     name = "ardupilot"
     autopilot = _F.MAV_AUTOPILOT_ARDUPILOTMEGA
     modes = (
-        ModeSpec("STABILIZE", STABILIZE, "hold", _STAB, needs_pilot=True),
-        ModeSpec("ACRO", ACRO, "hold", _STAB, needs_pilot=True),
-        ModeSpec("ALT_HOLD", ALT_HOLD, "hold", _STAB, needs_pilot=True),
-        ModeSpec("AUTO", AUTO, "mission", _AUTO, armable=False),
-        ModeSpec("GUIDED", GUIDED, "guided", _GUIDED),
-        ModeSpec("LOITER", LOITER, "hold", _STAB, needs_pilot=True),
-        ModeSpec("RTL", RTL, "rtl", _AUTO, armable=False),
-        ModeSpec("LAND", LAND, "land", _AUTO, armable=False),
-        ModeSpec("POSHOLD", POSHOLD, "hold", _STAB, needs_pilot=True),
-        ModeSpec("BRAKE", BRAKE, "hold", _GUIDED, armable=False),
-        ModeSpec("SMART_RTL", SMART_RTL, "rtl", _AUTO, armable=False),
+        ModeSpec(name="STABILIZE", custom_mode=STABILIZE, behaviour="hold",
+                 base_flags=_STAB, needs_pilot=True),
+        ModeSpec(name="ACRO", custom_mode=ACRO, behaviour="hold",
+                 base_flags=_STAB, needs_pilot=True),
+        ModeSpec(name="ALT_HOLD", custom_mode=ALT_HOLD, behaviour="hold",
+                 base_flags=_STAB, needs_pilot=True),
+        ModeSpec(name="AUTO", custom_mode=AUTO, behaviour="mission",
+                 base_flags=_AUTO, armable=False),
+        ModeSpec(name="GUIDED", custom_mode=GUIDED, behaviour="guided",
+                 base_flags=_GUIDED),
+        ModeSpec(name="LOITER", custom_mode=LOITER, behaviour="hold",
+                 base_flags=_STAB, needs_pilot=True),
+        ModeSpec(name="RTL", custom_mode=RTL, behaviour="rtl",
+                 base_flags=_AUTO, armable=False),
+        ModeSpec(name="LAND", custom_mode=LAND, behaviour="land",
+                 base_flags=_AUTO, armable=False),
+        ModeSpec(name="POSHOLD", custom_mode=POSHOLD, behaviour="hold",
+                 base_flags=_STAB, needs_pilot=True),
+        ModeSpec(name="BRAKE", custom_mode=BRAKE, behaviour="hold",
+                 base_flags=_GUIDED, armable=False),
+        ModeSpec(name="SMART_RTL", custom_mode=SMART_RTL, behaviour="rtl",
+                 base_flags=_AUTO, armable=False),
     )
     initial_mode = "STABILIZE"
+    behaviour_modes = {"hold": "LOITER", "land": "LAND", "rtl": "RTL", "guided": "GUIDED"}
     params = ARDUCOPTER_PARAMS
     bytewise_params = False
     default_rates_hz = {
@@ -53,10 +71,19 @@ class ArduCopterRules(FlavorRules):
         | _F.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | _F.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
         | _F.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
     flight_sw_version = (4 << 24) | (5 << 16) | (0 << 8) | 255  # ArduCopter 4.5.0 official
+    uid_suffix = 1
     denied_result = _F.MAV_RESULT_FAILED
     arm_statustext_prefix = "PreArm: "
     set_position_frames = frozenset({_F.MAV_FRAME_LOCAL_NED, _F.MAV_FRAME_LOCAL_OFFSET_NED,
                                      _F.MAV_FRAME_BODY_NED, _F.MAV_FRAME_BODY_OFFSET_NED})
+    relative_body_yaw = True
+    sysid_param = "SYSID_THISMAV"
+    rc_connected_default = True
+    no_pilot_refusal = "RC not found"
+    arm_refused_battery_level = 1
+    reposition_behaviour = "guided"
+    keeps_ignored_setpoints = False
+    mission_holds_home = True  # ArduPilot's home is seq 0 of the mission
     battery_capacity_param = "BATT_CAPACITY"
     base_port = 5760
     port_stride = 10
@@ -77,6 +104,9 @@ class ArduCopterRules(FlavorRules):
         if not int(base_mode) & _CUSTOM:
             return None
         return self.by_custom.get(int(p2))
+
+    def decode_set_mode_message(self, base_mode: int, custom_mode: int) -> ModeSpec | None:
+        return self.decode_set_mode(base_mode, custom_mode, 0)
 
     def limits(self, params: ParamStore, behaviour: str) -> Limits:
         vxy = params["WPNAV_SPEED"] / 100.0
@@ -101,7 +131,65 @@ class ArduCopterRules(FlavorRules):
     def cruise_speed(self, params: ParamStore) -> float:
         return params["WPNAV_SPEED"] / 100.0
 
+    def arming_checks_enabled(self, params: ParamStore) -> bool:
+        return params["ARMING_CHECK"] != 0  # 0 disables pre-arm checks
+
+    def pilot_required(self, params: ParamStore) -> bool:
+        return True
+
+    def force_arm_overrides(self, refusal: str) -> bool:
+        return not refusal.startswith("mode")  # a forced arm still needs an armable mode
+
     def auto_disarm_s(self, params: ParamStore, behaviour: str, took_off: bool) -> float:
         if took_off and behaviour in ("land", "rtl"):
             return 1.0  # LAND disarms once the land detector is sure
         return params["DISARM_DELAY"]
+
+    def takeoff(self, v: Vehicle, alt: float, frame: int | None) -> int:
+        """Climb to param7 (m above home) in GUIDED."""
+        # ArduCopter: only armed, in GUIDED, and on the ground
+        if v.mode.behaviour != "guided":
+            return refuse(v, "Takeoff: mode not GUIDED", FAILED)
+        if not v.armed:
+            return refuse(v, "Takeoff: not armed", FAILED)
+        if not v.landed:
+            return refuse(v, "Takeoff: already flying", FAILED)
+        if not (math.isfinite(alt) and 0.0 < alt <= 1000.0):
+            v.counters.out_of_range += 1
+            return refuse(v, f"Takeoff: bad altitude {alt}", FAILED)
+        v.target = None
+        v.hold_at(v.state.pos)
+        v.takeoff_alt = alt
+        v.event("takeoff", f"takeoff to {alt:.1f} m")
+        return ACCEPTED
+
+    def setpoint_flies(self, v: Vehicle) -> bool:
+        # ArduCopter GUIDED: targets only fly once airborne after a takeoff
+        return v.mode.behaviour == "guided" and v.armed and not v.landed and not v.taking_off
+
+    def setpoint_loss_s(self, params: ParamStore) -> float:
+        return 1.0
+
+    def guided_timeout_s(self, params: ParamStore) -> float:
+        # ArduCopter GUID_TIMEOUT: velocity/acceleration targets expire, the vehicle stops
+        return params["GUID_TIMEOUT"]
+
+    def make_battery(self, params: ParamStore) -> Battery:
+        return Battery(capacity_mah=params["BATT_CAPACITY"], cells=4)
+
+    def battery_level(self, battery: Battery, params: ParamStore) -> int:
+        """By the resting voltage (BATT_LOW_VOLT, BATT_CRT_VOLT; 0 V: that check is off)."""
+        b = battery
+        rest = b.cells * (b.v_empty + (b.v_full - b.v_empty) * b.remaining)
+        crt, low = params["BATT_CRT_VOLT"], params["BATT_LOW_VOLT"]
+        return 2 if crt > 0 and rest < crt else 1 if low > 0 and rest < low else 0
+
+    def battery_action(self, params: ParamStore, level: int) -> str | None:
+        code = int(params["BATT_FS_LOW_ACT"] if level == 1 else params["BATT_FS_CRT_ACT"])
+        return {1: "land", 2: "rtl", 3: "rtl", 4: "rtl", 5: "terminate"}.get(code)
+
+    def gcs_loss_rule(self, params: ParamStore) -> tuple[float, str | None]:
+        """FS_GCS_ENABLE after FS_GCS_TIMEOUT."""
+        act = {1: "rtl", 2: "rtl", 3: "rtl", 4: "land", 5: "land"}.get(
+            int(params["FS_GCS_ENABLE"]))
+        return params["FS_GCS_TIMEOUT"], act

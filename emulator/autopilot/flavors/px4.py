@@ -3,11 +3,17 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
+from emulator.autopilot.acks import ACCEPTED, DENIED, refuse
+from emulator.autopilot.battery import Battery
 from emulator.autopilot.flavors.base import FlavorRules, ModeSpec
 from emulator.autopilot.kinematics import Limits
 from emulator.autopilot.mav import mavlink
 from emulator.autopilot.params import PX4_PARAMS, ParamStore
+
+if TYPE_CHECKING:
+    from emulator.autopilot.vehicle import Vehicle
 
 _F = mavlink
 _CUSTOM = _F.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -18,6 +24,7 @@ _AUTO = (_CUSTOM | _F.MAV_MODE_FLAG_AUTO_ENABLED | _F.MAV_MODE_FLAG_GUIDED_ENABL
 MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_AUTO, MAIN_ACRO, MAIN_OFFBOARD, MAIN_STABILIZED = (
     1, 2, 3, 4, 5, 6, 7)
 SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 2, 3, 4, 5, 6
+_RELATIVE_ALT_FRAMES = (_F.MAV_FRAME_GLOBAL_RELATIVE_ALT, _F.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
 
 
 def px4_custom_mode(main: int, sub: int = 0) -> int:
@@ -29,20 +36,32 @@ class PX4Rules(FlavorRules):
     name = "px4"
     autopilot = _F.MAV_AUTOPILOT_PX4
     modes = (
-        ModeSpec("MANUAL", px4_custom_mode(MAIN_MANUAL), "hold", _MANUAL, needs_pilot=True),
-        ModeSpec("ALTCTL", px4_custom_mode(MAIN_ALTCTL), "hold", _MANUAL, needs_pilot=True),
-        ModeSpec("POSCTL", px4_custom_mode(MAIN_POSCTL), "hold", _MANUAL, needs_pilot=True),
-        ModeSpec("ACRO", px4_custom_mode(MAIN_ACRO), "hold", _MANUAL, needs_pilot=True),
-        ModeSpec("STABILIZED", px4_custom_mode(MAIN_STABILIZED), "hold", _MANUAL,
-                 needs_pilot=True),
-        ModeSpec("AUTO.TAKEOFF", px4_custom_mode(MAIN_AUTO, SUB_TAKEOFF), "takeoff", _AUTO),
-        ModeSpec("AUTO.LOITER", px4_custom_mode(MAIN_AUTO, SUB_LOITER), "hold", _AUTO),
-        ModeSpec("AUTO.MISSION", px4_custom_mode(MAIN_AUTO, SUB_MISSION), "mission", _AUTO),
-        ModeSpec("AUTO.RTL", px4_custom_mode(MAIN_AUTO, SUB_RTL), "rtl", _AUTO, armable=False),
-        ModeSpec("AUTO.LAND", px4_custom_mode(MAIN_AUTO, SUB_LAND), "land", _AUTO),
-        ModeSpec("OFFBOARD", px4_custom_mode(MAIN_OFFBOARD), "offboard", _AUTO),
+        ModeSpec(name="MANUAL", custom_mode=px4_custom_mode(MAIN_MANUAL), behaviour="hold",
+                 base_flags=_MANUAL, needs_pilot=True),
+        ModeSpec(name="ALTCTL", custom_mode=px4_custom_mode(MAIN_ALTCTL), behaviour="hold",
+                 base_flags=_MANUAL, needs_pilot=True),
+        ModeSpec(name="POSCTL", custom_mode=px4_custom_mode(MAIN_POSCTL), behaviour="hold",
+                 base_flags=_MANUAL, needs_pilot=True),
+        ModeSpec(name="ACRO", custom_mode=px4_custom_mode(MAIN_ACRO), behaviour="hold",
+                 base_flags=_MANUAL, needs_pilot=True),
+        ModeSpec(name="STABILIZED", custom_mode=px4_custom_mode(MAIN_STABILIZED),
+                 behaviour="hold", base_flags=_MANUAL, needs_pilot=True),
+        ModeSpec(name="AUTO.TAKEOFF", custom_mode=px4_custom_mode(MAIN_AUTO, SUB_TAKEOFF),
+                 behaviour="takeoff", base_flags=_AUTO),
+        ModeSpec(name="AUTO.LOITER", custom_mode=px4_custom_mode(MAIN_AUTO, SUB_LOITER),
+                 behaviour="hold", base_flags=_AUTO),
+        ModeSpec(name="AUTO.MISSION", custom_mode=px4_custom_mode(MAIN_AUTO, SUB_MISSION),
+                 behaviour="mission", base_flags=_AUTO),
+        ModeSpec(name="AUTO.RTL", custom_mode=px4_custom_mode(MAIN_AUTO, SUB_RTL),
+                 behaviour="rtl", base_flags=_AUTO, armable=False),
+        ModeSpec(name="AUTO.LAND", custom_mode=px4_custom_mode(MAIN_AUTO, SUB_LAND),
+                 behaviour="land", base_flags=_AUTO),
+        ModeSpec(name="OFFBOARD", custom_mode=px4_custom_mode(MAIN_OFFBOARD),
+                 behaviour="offboard", base_flags=_AUTO),
     )
     initial_mode = "AUTO.LOITER"
+    behaviour_modes = {"hold": "AUTO.LOITER", "land": "AUTO.LAND", "rtl": "AUTO.RTL",
+                       "takeoff": "AUTO.TAKEOFF", "offboard": "OFFBOARD"}
     params = PX4_PARAMS
     bytewise_params = True
     default_rates_hz = {
@@ -59,9 +78,18 @@ class PX4Rules(FlavorRules):
         | _F.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | _F.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
         | _F.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
     flight_sw_version = (1 << 24) | (14 << 16) | (0 << 8) | 255  # v1.14.0 official
+    uid_suffix = 0
     denied_result = _F.MAV_RESULT_TEMPORARILY_REJECTED
     arm_statustext_prefix = "Arming denied: "
     set_position_frames = frozenset({_F.MAV_FRAME_LOCAL_NED, _F.MAV_FRAME_BODY_NED})
+    relative_body_yaw = False
+    sysid_param = "MAV_SYS_ID"
+    rc_connected_default = False
+    no_pilot_refusal = "no manual control input"
+    arm_refused_battery_level = 2
+    reposition_behaviour = "hold"
+    keeps_ignored_setpoints = True  # PX4 flies the latest setpoint on entering OFFBOARD
+    mission_holds_home = False
     battery_capacity_param = "BAT1_CAPACITY"
     base_port = 14540
     port_stride = 1
@@ -76,6 +104,10 @@ class PX4Rules(FlavorRules):
         if main != MAIN_AUTO:
             sub = 0
         return self.by_custom.get(px4_custom_mode(main, sub))
+
+    def decode_set_mode_message(self, base_mode: int, custom_mode: int) -> ModeSpec | None:
+        main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+        return self.decode_set_mode(base_mode, main, sub)
 
     def limits(self, params: ParamStore, behaviour: str) -> Limits:
         vxy = params["MPC_XY_VEL_MAX"]
@@ -100,5 +132,68 @@ class PX4Rules(FlavorRules):
     def cruise_speed(self, params: ParamStore) -> float:
         return params["MPC_XY_CRUISE"]
 
+    def default_takeoff_alt(self, params: ParamStore) -> float:
+        return params["MIS_TAKEOFF_ALT"]
+
+    def arming_checks_enabled(self, params: ParamStore) -> bool:
+        return True
+
+    def pilot_required(self, params: ParamStore) -> bool:
+        return params["COM_RC_IN_MODE"] != 4  # 4: no manual control needed
+
+    def force_arm_overrides(self, refusal: str) -> bool:
+        return True  # PX4's force arm skips every pre-arm check
+
     def auto_disarm_s(self, params: ParamStore, behaviour: str, took_off: bool) -> float:
         return params["COM_DISARM_LAND"] if took_off else params["COM_DISARM_PRFLT"]
+
+    def takeoff(self, v: Vehicle, alt: float, frame: int | None) -> int:
+        """AUTO.TAKEOFF to param7 (AMSL, or relative in a relative-altitude frame; NaN:
+        MIS_TAKEOFF_ALT), armed or not."""
+        if math.isfinite(alt):
+            rel = alt - v.home_geodetic[2] if frame not in _RELATIVE_ALT_FRAMES else alt
+        else:
+            rel = v.params["MIS_TAKEOFF_ALT"]
+        if not 0.0 < rel <= 1000.0:
+            v.counters.out_of_range += 1
+            return refuse(v, f"Takeoff denied: altitude {rel:.1f} m", DENIED)
+        v.takeoff_alt = rel
+        v.set_mode(self.mode_for("takeoff"), "command")
+        v.takeoff_alt = rel
+        v.hold_at(v.state.pos)
+        return ACCEPTED
+
+    def setpoint_flies(self, v: Vehicle) -> bool:
+        return v.mode.behaviour == "offboard"
+
+    def setpoint_loss_s(self, params: ParamStore) -> float:
+        return params["COM_OF_LOSS_T"]
+
+    def offboard_loss_action(self, params: ParamStore) -> str:
+        """COM_OBL_RC_ACT after the hold: position/altitude/manual modes need RC, which the
+        emulator never has, so they fall back to land (as PX4 does without RC)."""
+        return {3: "rtl", 4: "land", 5: "hold", 6: "terminate", 7: "disarm"}.get(
+            int(params["COM_OBL_RC_ACT"]), "land")
+
+    def make_battery(self, params: ParamStore) -> Battery:
+        return Battery(capacity_mah=params["BAT1_CAPACITY"], cells=int(params["BAT1_N_CELLS"]),
+                       v_full=params["BAT1_V_CHARGED"], v_empty=params["BAT1_V_EMPTY"])
+
+    def battery_level(self, battery: Battery, params: ParamStore) -> int:
+        """By the remaining fraction (BAT_LOW_THR, BAT_CRIT_THR, BAT_EMERGEN_THR)."""
+        r, p = battery.remaining, params
+        return 3 if r < p["BAT_EMERGEN_THR"] else 2 if r < p["BAT_CRIT_THR"] else \
+            1 if r < p["BAT_LOW_THR"] else 0
+
+    def battery_action(self, params: ParamStore, level: int) -> str | None:
+        act = int(params["COM_LOW_BAT_ACT"])
+        if level == 2 and act in (1, 3):
+            return "rtl"
+        if (level == 2 and act == 2) or (level == 3 and act in (2, 3)):
+            return "land"
+        return None
+
+    def gcs_loss_rule(self, params: ParamStore) -> tuple[float, str | None]:
+        """NAV_DLL_ACT after COM_DL_LOSS_T."""
+        act = {1: "hold", 2: "rtl", 3: "land"}.get(int(params["NAV_DLL_ACT"]))
+        return params["COM_DL_LOSS_T"], act
