@@ -1,6 +1,7 @@
 """WiFi-style exchange with the team over UDP: poses and status, current targets,
 viewpoints with gains and map deltas; HMAC-authenticated, replay-protected, held to a
-bandwidth budget (see :mod:`fp_flight.comms.team` and :mod:`fp_flight.comms.wire`).
+bandwidth budget (see :mod:`fp_flight.comms.team`, which joins the other modules, and
+:mod:`fp_flight.comms.wire`).
 
 Use, from the control tick (never blocks)::
 
@@ -16,18 +17,15 @@ Use, from the control tick (never blocks)::
 ``vmap`` must be the drone's VoxelMap with ``source_id == i``.
 """
 
+from fp_flight.comms.config import CommsConfig
+from fp_flight.comms.events import DeltaMerged, PeerKind, PeerMessage
 from fp_flight.comms.payloads import PeerStatus, PeerTarget
+from fp_flight.comms.peers import PeerState
+from fp_flight.comms.replay import ReplayWindow
 from fp_flight.comms.setup import agent_status, comms_for_mission
-from fp_flight.comms.team import (
-    CommsConfig,
-    DeltaMerged,
-    PeerKind,
-    PeerLinkStats,
-    PeerMessage,
-    PeerState,
-    TeamComms,
-)
-from fp_flight.comms.wire import DropReason, MsgType, ReplayWindow, open_datagram, seal
+from fp_flight.comms.stats import PeerLinkStats
+from fp_flight.comms.team import TeamComms
+from fp_flight.comms.wire import DropReason, MsgType, open_datagram, seal
 
 __all__ = [
     "CommsConfig", "DeltaMerged", "DropReason", "MsgType", "PeerKind", "PeerLinkStats",

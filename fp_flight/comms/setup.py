@@ -7,8 +7,10 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from fp_flight.clock import Clock
+from fp_flight.comms.config import CommsConfig
+from fp_flight.comms.endpoint import Address
 from fp_flight.comms.payloads import PeerStatus
-from fp_flight.comms.team import Address, CommsConfig, TeamComms
+from fp_flight.comms.team import TeamComms
 from fp_flight.mission import Mission
 from fp_flight.perception.voxel_map import VoxelMap
 
@@ -31,7 +33,8 @@ def comms_for_mission(
 def agent_status(position: np.ndarray, velocity: np.ndarray, yaw_deg: float, phase: str,
                  target: np.ndarray | None, exploring_done: bool) -> PeerStatus:
     """The status a drone tells its peers (world ENU m, m/s, degrees)."""
-    return PeerStatus(np.asarray(position, float), np.asarray(velocity, float),
-                      float(yaw_deg), str(phase),
-                      None if target is None else np.asarray(target, float),
+    return PeerStatus(position=np.asarray(position, float),
+                      velocity=np.asarray(velocity, float), yaw_deg=float(yaw_deg),
+                      phase=str(phase),
+                      target=None if target is None else np.asarray(target, float),
                       exploring_done=bool(exploring_done))

@@ -105,35 +105,3 @@ def open_datagram(key: bytes, data: bytes) -> Datagram | DropReason:
         return DropReason.BAD_TYPE
     return Datagram(mtype, sender, seq, stamp, bytes(data[HEADER.size:-TAG_BYTES]))
 
-
-class ReplayWindow:
-    """Anti-replay sliding window per sender (RFC 4303 section 3.4.3 style): accepts a
-    sequence number once, if it is newer than ``highest - size``."""
-
-    def __init__(self, size: int = 256) -> None:
-        if size < 1:
-            raise ValueError("replay window size must be >= 1")
-        self.size = int(size)
-        self.highest = 0
-        self._bits = 0  # bit i set: sequence highest - i seen
-
-    def check(self, seq: int) -> bool:
-        """True if ``seq`` would be accepted (does not record it)."""
-        if seq <= 0:
-            return False
-        if seq > self.highest:
-            return True
-        off = self.highest - seq
-        return off < self.size and not (self._bits >> off) & 1
-
-    def accept(self, seq: int) -> bool:
-        """Record ``seq``; False (and nothing recorded) if it is a replay or too old."""
-        if not self.check(seq):
-            return False
-        if seq > self.highest:
-            shift = seq - self.highest
-            self._bits = ((self._bits << shift) | 1) & ((1 << self.size) - 1)
-            self.highest = seq
-        else:
-            self._bits |= 1 << (self.highest - seq)
-        return True

@@ -13,14 +13,8 @@ from hypothesis import strategies as st
 
 from fp_flight.comms import CommsConfig, PeerKind, PeerStatus
 from fp_flight.comms.payloads import BlobKind, ChunkHead, encode_chunk, encode_status
-from fp_flight.comms.wire import (
-    HEADER,
-    DropReason,
-    MsgType,
-    ReplayWindow,
-    open_datagram,
-    seal,
-)
+from fp_flight.comms.replay import ReplayWindow
+from fp_flight.comms.wire import HEADER, DropReason, MsgType, open_datagram, seal
 
 
 @pytest.fixture
@@ -92,9 +86,11 @@ def test_bad_delta_and_incomplete_chunks_are_counted(make_team, raw):
     step(clock, [a, b], 2)
     now = clock.now_ns()
     # authentic sender id and key (an insider gone wrong): a delta that is not a delta
-    junk = encode_chunk(ChunkHead(BlobKind.DELTA, 999, 0, 1, 0, 1, 0, 5), b"not a delta")
-    part = encode_chunk(ChunkHead(BlobKind.DELTA, 1000, 0, 1, 0, 3, 0, 5), b"x" * 100)
-    seq0 = a._seq + 500  # an insider ahead of a, inside the replay window
+    junk = encode_chunk(ChunkHead(kind=BlobKind.DELTA, blob_id=999, part=0, n_parts=1, index=0,
+                                  count=1, base=0, cut=5), b"not a delta")
+    part = encode_chunk(ChunkHead(kind=BlobKind.DELTA, blob_id=1000, part=0, n_parts=1,
+                                  index=0, count=3, base=0, cut=5), b"x" * 100)
+    seq0 = a.endpoint.seq + 500  # an insider ahead of a, inside the replay window
     for seq, payload in ((seq0, junk), (seq0 + 1, part)):
         raw.sendto(seal(KEY, MsgType.CHUNK, 0, seq, now, payload), b.address)
     step(clock, [a, b], 1)

@@ -23,9 +23,16 @@ from fp_flight.comms.payloads import (
 )
 from fp_flight.fp.merge import ViewpointSet
 
-STATUS = PeerStatus(np.array([1.0, -2.0, 1.5]), np.array([0.1, 0.2, -0.3]), -45.0, "ready",
-                    np.array([3.0, 4.0, 1.5]), 77, True, {2: 10, 5: 99},
-                    {2: (12, 19, frozenset({0, 3, 18}))})
+STATUS = PeerStatus(position=np.array([1.0, -2.0, 1.5]), velocity=np.array([0.1, 0.2, -0.3]),
+                    yaw_deg=-45.0, phase="ready", target=np.array([3.0, 4.0, 1.5]),
+                    map_version=77, exploring_done=True, acks={2: 10, 5: 99},
+                    partial={2: (12, 19, frozenset({0, 3, 18}))})
+
+
+def _head(kind: BlobKind, blob_id: int, part: int, n_parts: int, index: int, count: int,
+          base: int, cut: int) -> ChunkHead:
+    return ChunkHead(kind=kind, blob_id=blob_id, part=part, n_parts=n_parts, index=index,
+                     count=count, base=base, cut=cut)
 
 
 def test_status_round_trip():
@@ -43,12 +50,12 @@ def test_target_and_chunk_round_trip():
     t = decode_target(encode_target(PeerTarget(np.array([1.0, 2.0, 3.0]), 90.0)))
     assert t.position.tolist() == [1.0, 2.0, 3.0] and t.yaw_deg == 90.0
     assert decode_target(encode_target(PeerTarget(None))).position is None
-    h = ChunkHead(BlobKind.DELTA, 7, 1, 3, 2, 4, 10, 20)
+    h = _head(BlobKind.DELTA, 7, 1, 3, 2, 4, 10, 20)
     assert decode_chunk(encode_chunk(h, b"abc")) == (h, b"abc")
     with pytest.raises(ValueError):
-        decode_chunk(encode_chunk(ChunkHead(BlobKind.DELTA, 7, 3, 3, 0, 1, 0, 0), b""))
+        decode_chunk(encode_chunk(_head(BlobKind.DELTA, 7, 3, 3, 0, 1, 0, 0), b""))
     with pytest.raises(ValueError):
-        decode_chunk(encode_chunk(ChunkHead(BlobKind.DELTA, 7, 0, 1, 0, 1, 9, 2), b""))
+        decode_chunk(encode_chunk(_head(BlobKind.DELTA, 7, 0, 1, 0, 1, 9, 2), b""))
 
 
 def test_viewpoints_round_trip_drop_non_finite_rows():
@@ -73,7 +80,7 @@ def test_non_finite_status_or_target_is_refused():
 def test_garbage_raises_value_error_only(data, which):
     good = [encode_status(STATUS), encode_target(PeerTarget(np.zeros(3))),
             encode_viewpoints(ViewpointSet.empty()),
-            encode_chunk(ChunkHead(BlobKind.VIEWPOINTS, 1, 0, 1, 0, 1, 0, 0), b"x")][which]
+            encode_chunk(_head(BlobKind.VIEWPOINTS, 1, 0, 1, 0, 1, 0, 0), b"x")][which]
     decoders = [decode_status, decode_target, decode_viewpoints, decode_chunk]
     for blob in (data, good[: len(data) % (len(good) + 1)], good + data[:3]):
         try:
@@ -89,6 +96,6 @@ def test_comms_for_mission_uses_the_mission_key_and_budget():
 
     m = Mission.model_validate({"radio": {"bandwidth": 12345.0, "team_key": "k1"}})
     with comms_for_mission(m, 0, ("127.0.0.1", 0), [], ManualClock(), None) as c:
-        assert c.bucket.rate == 12345.0 and c._key == b"k1"
+        assert c.bucket.rate == 12345.0 and c.endpoint._key == b"k1"
     s = agent_status([1, 2, 3], [0, 0, 0], 5.0, "ready", None, True)
     assert s.exploring_done and s.target is None and s.position.tolist() == [1, 2, 3]

@@ -1,15 +1,42 @@
-"""Reassembly of chunked blobs (map-delta parts, viewpoint sets) from datagrams.
+"""Chunked blobs (map-delta parts, viewpoint sets): cutting them into datagram-sized
+chunks and reassembling them from datagrams.
 
-A part is complete when all its ``count`` chunks arrived; parts that stay incomplete for
-``timeout_ns`` (or are pushed out by ``max_pending`` newer ones of the same sender) are
-dropped and reported, so a lost chunk never leaks memory or blocks later blobs.
+A blob is one or more parts; each part is sent as ``count`` chunks. A part is complete
+when all its chunks arrived; parts that stay incomplete for ``timeout_ns`` (or are pushed
+out by ``max_pending`` newer ones of the same sender) are dropped and reported, so a lost
+chunk never leaks memory or blocks later blobs.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from fp_flight.comms.payloads import BlobKind, ChunkHead
+from fp_flight.comms.payloads import BlobKind, ChunkHead, encode_chunk
+
+
+class Chunker:
+    """Cuts blobs into chunk payloads of at most ``data_bytes`` bytes of data each and
+    numbers the blobs (u32, wrapping; one counter for all kinds)."""
+
+    def __init__(self, data_bytes: int) -> None:
+        self.data_bytes = int(data_bytes)
+        self._blob_id = 0
+
+    def split(self, kind: BlobKind, parts: list[bytes], base: int, cut: int
+              ) -> tuple[int, list[list[bytes]]]:
+        """A new blob id and the chunk payloads of each part (``base``, ``cut``: the map
+        versions a delta spans, 0 for other kinds)."""
+        self._blob_id = (self._blob_id + 1) & 0xFFFFFFFF
+        out = []
+        size = self.data_bytes
+        for i, blob in enumerate(parts):
+            count = max(1, -(-len(blob) // size))
+            out.append([encode_chunk(ChunkHead(kind=kind, blob_id=self._blob_id, part=i,
+                                               n_parts=len(parts), index=j, count=count,
+                                               base=base, cut=cut),
+                                     blob[j * size:(j + 1) * size])
+                        for j in range(count)])
+        return self._blob_id, out
 
 
 @dataclass
