@@ -310,7 +310,7 @@ class VehicleLink:
         if self.config.source_system is None:
             self.mav.srcSystem = src[0]
         if self.config.speed_limits is not None:
-            self._params_wanted = autopilot_speed_params(flavor, self.config.speed_limits)
+            self._params_wanted = flavor.speed_params(self.config.speed_limits)
         self._event("info", f"autopilot {flavor.name} system {src[0]} component {src[1]}")
         return True
 
@@ -447,10 +447,10 @@ class VehicleLink:
         if self.phase in (Phase.CONNECTING, Phase.DONE):
             return
         if self.phase == Phase.LINK_LOST:
-            # hold where we last told it to be; an ArduCopter takeoff runs on its own
-            px4_takeoff = self._lost_from == Phase.TAKEOFF and self.flavor_control_mode == (
-                "OFFBOARD")
-            if self._lost_from == Phase.READY or px4_takeoff:
+            # hold where we last told it to be; a takeoff the autopilot flies runs on its own
+            streamed_takeoff = (self._lost_from == Phase.TAKEOFF and self.flavor is not None
+                                and self.flavor.streams_takeoff)
+            if self._lost_from == Phase.READY or streamed_takeoff:
                 self._hold_p = self._last_target_p.copy()
                 self._stream_hold(now)
             return
@@ -665,13 +665,3 @@ class VehicleLink:
         if self.on_event is not None:
             self.on_event(ev)
 
-
-def autopilot_speed_params(flavor: Flavor, limits: tuple[float, float, float]) -> dict[str, float]:
-    """The autopilot parameters (name -> value in the autopilot's units) that cap its own
-    controller at (v_max m/s, a_max m/s^2, vz_max m/s)."""
-    v, a, vz = (float(x) for x in limits)
-    if flavor.name == "px4":
-        return {"MPC_XY_VEL_MAX": v, "MPC_Z_VEL_MAX_UP": max(vz, 0.5),
-                "MPC_Z_VEL_MAX_DN": max(vz, 0.5), "MPC_ACC_HOR": max(a, 2.0)}
-    return {"WPNAV_SPEED": 100 * v, "WPNAV_SPEED_UP": 100 * vz, "WPNAV_SPEED_DN": 100 * vz,
-            "WPNAV_ACCEL": max(100 * a, 50.0), "WPNAV_ACCEL_Z": max(100 * a, 50.0)}

@@ -1,0 +1,53 @@
+"""What one autopilot family does differently, behind one object per family.
+
+A :class:`Flavor` names the modes (HEARTBEAT.custom_mode <-> name, MAV_CMD_DO_SET_MODE
+params), the mode we fly in and the land/RTL/failsafe modes, the parameters that cap the
+autopilot's own speeds, and whether our setpoints fly the takeoff. Adding an autopilot:
+one module with a subclass, registered in :data:`fp_flight.vehicle.flavors.FLAVORS`.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+
+
+class Flavor(ABC):
+    """Mode vocabulary of one autopilot family."""
+
+    name: str
+    """As in the mission's ``team.flavor`` and :attr:`VehicleState.flavor`."""
+    autopilot: int
+    """HEARTBEAT.autopilot (MAV_AUTOPILOT) of this family."""
+    control_mode: str
+    """The mode we fly in."""
+    land_mode: str
+    rtl_mode: str
+    failsafe_modes: tuple[str, ...] = ()
+    """Where the autopilot goes when our setpoint stream stops."""
+    streams_takeoff: bool = False
+    """Our setpoints fly the climb, so a link loss in TAKEOFF streams a hold;
+    otherwise the autopilot's own takeoff runs on."""
+
+    @abstractmethod
+    def mode_name(self, custom_mode: int) -> str:
+        """HEARTBEAT.custom_mode -> a mode name (``OFFBOARD``, ``AUTO.LOITER``, ``GUIDED``)."""
+
+    @abstractmethod
+    def set_mode_params(self, mode: str) -> tuple[float, float, float]:
+        """(param1, param2, param3) of MAV_CMD_DO_SET_MODE for a mode name."""
+
+    @abstractmethod
+    def speed_params(self, limits: tuple[float, float, float]) -> dict[str, float]:
+        """The autopilot parameters (name -> value in the autopilot's units), in the order
+        they are written, that cap its own controller at (v_max m/s, a_max m/s^2,
+        vz_max m/s)."""
+
+
+def mode_number(table: dict[int, str], name: str) -> int:
+    """The number of a mode name in a flavour's table (ValueError if unknown)."""
+    for k, v in table.items():
+        if v == name:
+            return k
+    raise ValueError(f"unknown mode {name!r}")

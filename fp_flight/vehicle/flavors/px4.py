@@ -1,0 +1,53 @@
+"""PX4: modes packed as main/sub mode, flown in OFFBOARD with our own setpoint climb.
+
+PX4 packs its mode into HEARTBEAT.custom_mode as main mode (bits 16-23) and sub mode
+(bits 24-31). OFFBOARD needs a setpoint stream before it is accepted, so the start
+sequence streams a hold for ``offboard_warmup_s``, writes the speed limits, switches to
+OFFBOARD, arms and then climbs on our setpoints at ``climb_rate``.
+"""
+
+from __future__ import annotations
+
+from fp_flight.vehicle.flavors.base import MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, Flavor, mode_number
+
+MAV_AUTOPILOT_PX4 = 12
+
+PX4_MAIN = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD",
+            7: "STABILIZED", 8: "RATTITUDE", 9: "SIMPLE", 10: "TERMINATION"}
+PX4_AUTO_SUB = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND",
+                7: "RTGS", 8: "FOLLOW_TARGET", 9: "PRECLAND", 10: "VTOL_TAKEOFF"}
+
+
+class PX4Flavor(Flavor):
+    """PX4 multicopter."""
+
+    name = "px4"
+    autopilot = MAV_AUTOPILOT_PX4
+    control_mode = "OFFBOARD"
+    land_mode = "AUTO.LAND"
+    rtl_mode = "AUTO.RTL"
+    failsafe_modes = ("AUTO.LOITER",)
+    streams_takeoff = True
+
+    def mode_name(self, custom_mode: int) -> str:
+        main = (custom_mode >> 16) & 0xFF
+        sub = (custom_mode >> 24) & 0xFF
+        name = PX4_MAIN.get(main, f"MAIN{main}")
+        if main == 4:
+            name += "." + PX4_AUTO_SUB.get(sub, f"SUB{sub}")
+        return name
+
+    def set_mode_params(self, mode: str) -> tuple[float, float, float]:
+        main_name, _, sub_name = mode.partition(".")
+        main = mode_number(PX4_MAIN, main_name)
+        sub = mode_number(PX4_AUTO_SUB, sub_name) if sub_name else 0
+        return float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)
+
+    def speed_params(self, limits: tuple[float, float, float]) -> dict[str, float]:
+        """MPC_* in m/s and m/s^2; PX4's minimums: 0.5 m/s vertical, 2 m/s^2."""
+        v, a, vz = (float(x) for x in limits)
+        return {"MPC_XY_VEL_MAX": v, "MPC_Z_VEL_MAX_UP": max(vz, 0.5),
+                "MPC_Z_VEL_MAX_DN": max(vz, 0.5), "MPC_ACC_HOR": max(a, 2.0)}
+
+
+PX4 = PX4Flavor()
