@@ -103,5 +103,6 @@ def open_datagram(key: bytes, data: bytes) -> Datagram | DropReason:
         mtype = MsgType(type_)
     except ValueError:
         return DropReason.BAD_TYPE
-    return Datagram(mtype, sender, seq, stamp, bytes(data[HEADER.size:-TAG_BYTES]))
+    return Datagram(type=mtype, sender=sender, seq=seq, stamp_ns=stamp,
+                    payload=bytes(data[HEADER.size:-TAG_BYTES]))
 
