@@ -6,7 +6,16 @@ MAV_CMD_NAV_TAKEOFF (height above home); the autopilot climbs on its own.
 
 from __future__ import annotations
 
+import math
+from typing import TYPE_CHECKING
+
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
 from fp_flight.vehicle.flavors.base import MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, Flavor, mode_number
+from fp_flight.vehicle.state import Phase
+
+if TYPE_CHECKING:
+    from fp_flight.vehicle.flight import Flight
 
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 
@@ -37,6 +46,35 @@ class ArduCopterFlavor(Flavor):
         v, a, vz = (float(x) for x in limits)
         return {"WPNAV_SPEED": 100 * v, "WPNAV_SPEED_UP": 100 * vz, "WPNAV_SPEED_DN": 100 * vz,
                 "WPNAV_ACCEL": max(100 * a, 50.0), "WPNAV_ACCEL_Z": max(100 * a, 50.0)}
+
+    def preflight(self, flight: Flight, now: int) -> Phase | None:
+        """Write the limits, then GUIDED, arm, and NAV_TAKEOFF until it is accepted (READY
+        at once if already airborne)."""
+        st = flight.state
+        airborne = st.armed and not st.landed
+        if not flight.params.sync(now):
+            return None
+        if st.mode != self.control_mode:
+            if not airborne:
+                flight.ground_z = float(st.position[2])
+            self.request_mode(flight, self.control_mode, now)
+        elif not st.armed:
+            flight.commands.ensure(mav.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), now)
+        elif airborne:
+            flight.offboard.hold(st.position, st.yaw_deg)
+            return Phase.READY
+        else:
+            alt = flight.ground_z + flight.config.takeoff_altitude - flight.frame.home_enu[2]
+            # math.nan, the one object: tuples compare items by identity first, so the retry
+            # sees the same params (a fresh float("nan") would re-send every tick)
+            cmd = flight.commands.ensure(mav.MAV_CMD_NAV_TAKEOFF,
+                                         (0, 0, 0, math.nan, 0, 0, alt), now)
+            if cmd.result == mav.MAV_RESULT_ACCEPTED:
+                return Phase.TAKEOFF
+        return None
+
+    def climb(self, flight: Flight, now: int) -> None:
+        """Nothing to send: the autopilot flies MAV_CMD_NAV_TAKEOFF on its own."""
 
 
 ARDUCOPTER = ArduCopterFlavor()

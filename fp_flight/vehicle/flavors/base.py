@@ -2,19 +2,29 @@
 
 A :class:`Flavor` names the modes (HEARTBEAT.custom_mode <-> name, MAV_CMD_DO_SET_MODE
 params), the mode we fly in and the land/RTL/failsafe modes, the parameters that cap the
-autopilot's own speeds, and whether our setpoints fly the takeoff. Adding an autopilot:
-one module with a subclass, registered in :data:`fp_flight.vehicle.flavors.FLAVORS`.
+autopilot's own speeds, and the flavour's start sequence (:meth:`Flavor.preflight`) and
+climb (:meth:`Flavor.climb`). The link calls these and never tests a flavour's name.
+Adding an autopilot: one module with a subclass, registered in
+:data:`fp_flight.vehicle.flavors.FLAVORS`.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import TYPE_CHECKING
+
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from fp_flight.vehicle.state import Phase
+
+if TYPE_CHECKING:
+    from fp_flight.vehicle.flight import Flight
 
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 
 
 class Flavor(ABC):
-    """Mode vocabulary of one autopilot family."""
+    """Mode vocabulary and start sequence of one autopilot family."""
 
     name: str
     """As in the mission's ``team.flavor`` and :attr:`VehicleState.flavor`."""
@@ -27,7 +37,7 @@ class Flavor(ABC):
     failsafe_modes: tuple[str, ...] = ()
     """Where the autopilot goes when our setpoint stream stops."""
     streams_takeoff: bool = False
-    """Our setpoints fly the climb, so a link loss in TAKEOFF streams a hold;
+    """Our setpoints fly the climb (:meth:`climb`), so a link loss in TAKEOFF streams a hold;
     otherwise the autopilot's own takeoff runs on."""
 
     @abstractmethod
@@ -43,6 +53,19 @@ class Flavor(ABC):
         """The autopilot parameters (name -> value in the autopilot's units), in the order
         they are written, that cap its own controller at (v_max m/s, a_max m/s^2,
         vz_max m/s)."""
+
+    @abstractmethod
+    def preflight(self, flight: Flight, now: int) -> Phase | None:
+        """One tick of the start sequence on the ground (or airborne after a retake): the
+        phase to move to (TAKEOFF or READY) once it is done, else None."""
+
+    @abstractmethod
+    def climb(self, flight: Flight, now: int) -> None:
+        """One tick of TAKEOFF, before the link checks the height."""
+
+    def request_mode(self, flight: Flight, mode: str, now: int) -> None:
+        """MAV_CMD_DO_SET_MODE to ``mode``, re-sent until the heartbeat shows it."""
+        flight.commands.ensure(mav.MAV_CMD_DO_SET_MODE, self.set_mode_params(mode), now)
 
 
 def mode_number(table: dict[int, str], name: str) -> int:

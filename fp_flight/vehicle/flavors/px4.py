@@ -8,7 +8,17 @@ OFFBOARD, arms and then climbs on our setpoints at ``climb_rate``.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from fp_flight.clock import NS_PER_S
 from fp_flight.vehicle.flavors.base import MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, Flavor, mode_number
+from fp_flight.vehicle.state import Phase
+
+if TYPE_CHECKING:
+    from fp_flight.vehicle.flight import Flight
 
 MAV_AUTOPILOT_PX4 = 12
 
@@ -48,6 +58,44 @@ class PX4Flavor(Flavor):
         v, a, vz = (float(x) for x in limits)
         return {"MPC_XY_VEL_MAX": v, "MPC_Z_VEL_MAX_UP": max(vz, 0.5),
                 "MPC_Z_VEL_MAX_DN": max(vz, 0.5), "MPC_ACC_HOR": max(a, 2.0)}
+
+    def preflight(self, flight: Flight, now: int) -> Phase | None:
+        """Stream a hold (from the first tick), write the limits, wait out the warm-up,
+        then OFFBOARD, arm, and TAKEOFF (READY if already airborne)."""
+        st = flight.state
+        airborne = st.armed and not st.landed
+        if flight.warmup_since is None:
+            flight.warmup_since = now
+            if not airborne:
+                flight.ground_z = float(st.position[2])
+            flight.offboard.hold(st.position, st.yaw_deg)
+        flight.offboard.stream_hold(now)
+        settled = flight.params.sync(now)
+        if not settled or now - flight.warmup_since < flight.config.offboard_warmup_s * NS_PER_S:
+            return None
+        if st.mode != self.control_mode:
+            self.request_mode(flight, self.control_mode, now)
+        elif not st.armed:
+            flight.commands.ensure(mav.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), now)
+        elif airborne:
+            return Phase.READY
+        else:
+            flight.climb_since = now
+            return Phase.TAKEOFF
+        return None
+
+    def climb(self, flight: Flight, now: int) -> None:
+        """A setpoint rising at ``climb_rate`` from the ground to the takeoff height, above
+        the hold position, once per setpoint period."""
+        cfg = flight.config
+        off = flight.offboard
+        target_z = flight.ground_z + cfg.takeoff_altitude
+        t = (now - (flight.climb_since or now)) / NS_PER_S
+        z = min(flight.ground_z + cfg.climb_rate * t, target_z)
+        vz = cfg.climb_rate if z < target_z else 0.0
+        p = np.array([off.hold_p[0], off.hold_p[1], z])
+        if off.due(now):
+            off.send_target(p, np.array([0.0, 0.0, vz]), off.hold_yaw)
 
 
 PX4 = PX4Flavor()
