@@ -35,6 +35,7 @@ from scipy.spatial import cKDTree  # noqa: E402
 from emulator.sensors.lidar import HEIGHT_OBSERVABLE_FOV_V, Lidar, LidarConfig  # noqa: E402
 from emulator.sensors.poses import pose_matrix  # noqa: E402
 from emulator.world import make_forest  # noqa: E402
+from fp_flight.geometry import body_pose_from_sensor, sensor_pose_from_body  # noqa: E402
 from fp_flight.perception import (  # noqa: E402
     OCCUPIED,
     UNKNOWN,
@@ -43,8 +44,6 @@ from fp_flight.perception import (  # noqa: E402
     OdometryConfig,
     Scan,
     VoxelMap,
-    body_pose_from_sensor,
-    sensor_pose_from_body,
 )
 
 V = 0.2

@@ -53,9 +53,10 @@ from fp_flight.fp import (
     information_gain,
     merge_viewpoints,
 )
+from fp_flight.geometry import body_pose_from_sensor, mount_transform, pose_matrix, yaw_of
 from fp_flight.mission import Mission
 from fp_flight.perception import FrontierTracker, LidarOdometry, OdometryConfig, VoxelMap
-from fp_flight.perception.autopilot_odometry import AutopilotOdometry, PoseHistory
+from fp_flight.perception.autopilot_odometry import AutopilotOdometry, pose_history
 from fp_flight.perception.scan import Scan
 from fp_flight.perception.scan_source import ScanSource
 from fp_flight.planners import (
@@ -65,9 +66,10 @@ from fp_flight.planners import (
     near_any,
     separation_velocity,
 )
+from fp_flight.pose_history import PoseHistory
 from fp_flight.vehicle import Phase, VehicleLink
 
-__all__ = ["Agent", "AgentStatus", "Plan", "mount_transform", "pose_matrix"]
+__all__ = ["Agent", "AgentStatus", "Plan"]
 
 NO_TARGET_DONE_S = 5.0
 """A drone with no reachable viewpoint for this long (s) has finished exploring."""
@@ -81,24 +83,6 @@ SAME_TARGET_RADIUS = 0.3
 PEER_TARGET_RADIUS = 2.0
 """Viewpoints within this distance (m) of a live peer's target are left to that peer."""
 COMMS_LOG_PERIOD_NS = NS_PER_S
-
-
-def pose_matrix(position: np.ndarray, yaw_deg: float, pitch_deg: float = 0.0) -> np.ndarray:
-    """World-from-body 4x4 transform from a position (m), ENU yaw (deg, from +x, CCW) and a
-    nose-down pitch (deg)."""
-    cy, sy = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
-    cp, sp = math.cos(math.radians(pitch_deg)), math.sin(math.radians(pitch_deg))
-    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    t = np.eye(4)
-    t[:3, :3] = rz @ ry
-    t[:3, 3] = position
-    return t
-
-
-def mount_transform(mount_pitch_deg: float) -> np.ndarray:
-    """Body-from-sensor transform of the LiDAR: at the body origin, pitched nose down."""
-    return pose_matrix(np.zeros(3), 0.0, mount_pitch_deg)
 
 
 def _targets_of(peers: list[PeerInfo], position: np.ndarray, drone_id: int) -> np.ndarray:
@@ -204,7 +188,7 @@ class Agent:
         self.clearance = mission.team.drone_radius + mission.limits.safety_margin
         # what may not be entered at all (m): the braking-run and separation checks
         self.hard_clearance = mission.team.drone_radius + mission.map.voxel
-        self.T_body_sensor = mount_transform(mission.sensor.mount_pitch)
+        self.T_body_sensor = mount_transform(math.radians(mission.sensor.mount_pitch))
         self.map = VoxelMap(voxel=mission.map.voxel, bounds=(lo, hi), source_id=drone_id)
         self.frontiers = FrontierTracker(self.map, (lo, hi))
         odometry = OdometryConfig(max_range=mission.sensor.range,
@@ -213,11 +197,12 @@ class Agent:
                                   scan_period_s=1.0 / mission.sensor.rate)
         self.autopilot_poses: PoseHistory | None = None
         if mission.map.odometry == "autopilot":
-            self.autopilot_poses = PoseHistory()
+            self.autopilot_poses = pose_history()
             self.odometry = AutopilotOdometry(odometry, self.T_body_sensor, self.autopilot_poses)
         else:
             self.odometry = LidarOdometry(
-                odometry, pose_matrix(self.start_position, start.yaw) @ self.T_body_sensor)
+                odometry,
+                pose_matrix(self.start_position, math.radians(start.yaw)) @ self.T_body_sensor)
         self.sensor_model = SensorModel.from_mission(mission.sensor)
         p = mission.planner
         self.prioritizer = FrontierPrioritizer(
@@ -234,7 +219,7 @@ class Agent:
         if self.log is not None:
             link.on_message = self.log.mavlink
             link.on_event = self.log.link_event
-        self._pose = pose_matrix(self.start_position, start.yaw)
+        self._pose = pose_matrix(self.start_position, math.radians(start.yaw))
         self._plan: Plan | None = None
         self._trajectory: Trajectory | None = None
         self._flying_path = np.zeros((0, 3))
@@ -274,8 +259,9 @@ class Agent:
         if st.connected and self.autopilot_poses is None:  # map frame -> autopilot's frame
             self.autopilot_frame.record(now, st.position)
         elif st.connected:  # the map is in the autopilot's frame: its pose is ours
-            self.autopilot_poses.add(now, st.position, st.yaw_deg)
-            self._pose = pose_matrix(st.position, st.yaw_deg)
+            yaw = math.radians(st.yaw_deg)
+            self.autopilot_poses.add(now, st.position, yaw)
+            self._pose = pose_matrix(st.position, yaw)
         ready = self.link.phase == Phase.READY
         if ready and not self._was_ready:
             st = self.link.state
@@ -349,12 +335,11 @@ class Agent:
                 self.log.event(scan.stamp_ns, "warning", f"odometry rejected a scan: {res.reason}")
             return
         if self.autopilot_poses is None:  # else the pose is the autopilot's, every tick
-            self._pose = res.pose_world @ np.linalg.inv(self.T_body_sensor)
+            self._pose = body_pose_from_sensor(res.pose_world, self.T_body_sensor)
             self.autopilot_frame.observe(res.stamp_ns, self._pose[:3, 3])
         self.map.integrate(res.origin_world, res.points_world, self.mission.sensor.range)
         self.status.position = self.position
-        fwd = self._pose[:3, 0]
-        self.status.yaw_deg = math.degrees(math.atan2(fwd[1], fwd[0]))
+        self.status.yaw_deg = math.degrees(yaw_of(self._pose))
 
     def _track_distance(self) -> None:
         p = np.asarray(self.link.state.position, dtype=float)

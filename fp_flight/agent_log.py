@@ -17,6 +17,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from fp_flight.clock import Clock
+from fp_flight.geometry import body_pose_from_sensor
 from fp_flight.logging import LogWriter, messages, scene, topics, yaw_quat
 from fp_flight.mission import Mission
 from fp_flight.perception import OCCUPIED, UNKNOWN
@@ -82,7 +83,7 @@ class AgentLog:
             self.w.transform(t, topics.body_frame(self.i), topics.lidar_frame(self.i),
                              m[:3, 3], _quat(m[:3, :3]))
         if res.ok:
-            body = res.pose_world @ np.linalg.inv(self.body_from_sensor)
+            body = body_pose_from_sensor(res.pose_world, self.body_from_sensor)
             q = _quat(body[:3, :3])
             self.w.pose(self.topic("pose"), t, body[:3, 3], q)
             self.w.transform(t, "world", topics.body_frame(self.i), body[:3, 3], q)

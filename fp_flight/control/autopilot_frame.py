@@ -10,11 +10,13 @@ off the safety margin.
 
 :class:`AutopilotFrame` measures that gap as a translation, at the odometry's own stamps
 (``observe``: the map pose of a registered scan, at mid-sweep) against the autopilot's
-positions recorded every control tick (``record``) and interpolated to the same stamp, so the
-scan latency (50-150 ms, 5-15 cm at 1 m/s) is not mistaken for drift and does not jitter the
-setpoints. The applied offset slews towards the measured one at no more than ``max_rate``
-(m/s), so a correction never makes a setpoint jump; the limiter downstream still bounds every
-step. A translation is enough: what matters near an obstacle is the error where the drone is.
+positions recorded every control tick (``record``, into a
+:class:`~fp_flight.pose_history.PoseHistory` that answers only the stamps it brackets) and
+interpolated to the same stamp, so the scan latency (50-150 ms, 5-15 cm at 1 m/s) is not
+mistaken for drift and does not jitter the setpoints. The applied offset slews towards the
+measured one at no more than ``max_rate`` (m/s), so a correction never makes a setpoint jump;
+the limiter downstream still bounds every step. A translation is enough: what matters near an
+obstacle is the error where the drone is.
 
 Only the horizontal part is applied by default (``vertical=False``): the autopilot's height
 (barometer, rangefinder; truth in the emulator) is the better reference for the flight band,
@@ -28,12 +30,12 @@ Thread-safe: the control loop records and converts, the perception thread observ
 from __future__ import annotations
 
 import threading
-from collections import deque
 
 import numpy as np
 
 from fp_flight.clock import NS_PER_S
 from fp_flight.control.setpoint import Setpoint
+from fp_flight.pose_history import PoseHistory
 
 __all__ = ["AutopilotFrame"]
 
@@ -49,13 +51,11 @@ class AutopilotFrame:
 
     def __init__(self, horizon_s: float = 1.0, max_rate: float = 0.1,
                  max_offset: float = 5.0, vertical: bool = False) -> None:
-        self.horizon_ns = int(horizon_s * NS_PER_S)
+        self._history = PoseHistory(horizon_s, hold_ns=0)
         self.max_rate = float(max_rate)
         self.max_offset = float(max_offset)
         self._axes = np.array([1.0, 1.0, 1.0 if vertical else 0.0])
         self.rejected = 0
-        self._times: deque[int] = deque()
-        self._positions: deque[np.ndarray] = deque()
         self._target = np.zeros(3)
         self._applied = np.zeros(3)
         self._applied_t: int | None = None
@@ -70,17 +70,7 @@ class AutopilotFrame:
     def record(self, t_ns: int, autopilot_position: np.ndarray) -> None:
         """The autopilot's reported position (its local frame, ENU m) at mission time
         ``t_ns``; non-finite or out-of-order samples are ignored."""
-        p = np.asarray(autopilot_position, dtype=float).reshape(3)
-        if not np.all(np.isfinite(p)):
-            return
-        with self._lock:
-            if self._times and t_ns <= self._times[-1]:
-                return
-            self._times.append(int(t_ns))
-            self._positions.append(p.copy())
-            while self._times[0] < t_ns - self.horizon_ns:
-                self._times.popleft()
-                self._positions.popleft()
+        self._history.add(t_ns, autopilot_position)
 
     def observe(self, stamp_ns: int, map_position: np.ndarray) -> bool:
         """The map-frame position (m) the odometry gives for ``stamp_ns``; updates the
@@ -89,26 +79,16 @@ class AutopilotFrame:
         if not np.all(np.isfinite(m)):
             self.rejected += 1
             return False
+        ap = self._history.position_at(int(stamp_ns))
+        if ap is None:
+            return False
+        gap = (ap - m) * self._axes
+        if float(np.linalg.norm(gap)) > self.max_offset:
+            self.rejected += 1
+            return False
         with self._lock:
-            ap = self._autopilot_at(int(stamp_ns))
-            if ap is None:
-                return False
-            gap = (ap - m) * self._axes
-            if float(np.linalg.norm(gap)) > self.max_offset:
-                self.rejected += 1
-                return False
             self._target = gap
-            return True
-
-    def _autopilot_at(self, t: int) -> np.ndarray | None:
-        ts = self._times
-        if not ts or t < ts[0] or t > ts[-1]:
-            return None
-        k = int(np.searchsorted(np.fromiter(ts, np.int64, len(ts)), t))
-        if ts[k] == t:
-            return self._positions[k].copy()
-        f = (t - ts[k - 1]) / (ts[k] - ts[k - 1])
-        return self._positions[k - 1] + f * (self._positions[k] - self._positions[k - 1])
+        return True
 
     def offset(self, t_ns: int) -> np.ndarray:
         """The applied autopilot-minus-map offset (m) at mission time ``t_ns``: the

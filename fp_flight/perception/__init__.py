@@ -7,13 +7,7 @@ are sensor frame. See the module docstrings for units and semantics.
 from fp_flight.perception.filters import FilterCounts, FilteredScan, filter_scan
 from fp_flight.perception.frontiers import Frontiers, FrontierTracker
 from fp_flight.perception.map_delta import DeltaLayer, MapDelta
-from fp_flight.perception.odometry import (
-    LidarOdometry,
-    OdometryConfig,
-    OdometryResult,
-    body_pose_from_sensor,
-    sensor_pose_from_body,
-)
+from fp_flight.perception.odometry import LidarOdometry, OdometryConfig, OdometryResult
 from fp_flight.perception.scan import Scan
 from fp_flight.perception.voxel_map import (
     FREE,
@@ -39,7 +33,5 @@ __all__ = [
     "OdometryResult",
     "Scan",
     "VoxelMap",
-    "body_pose_from_sensor",
     "filter_scan",
-    "sensor_pose_from_body",
 ]

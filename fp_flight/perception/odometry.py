@@ -8,7 +8,8 @@ from its first scan (odometry frame = sensor frame at the first scan's reference
 Body poses: if the agent knows body poses and the sensor extrinsic ``T_body_sensor``
 (body-from-sensor; e.g. a LiDAR pitched down to keep the ground, and so height, observable),
 start the odometry with ``sensor_pose_from_body(T_world_body_start, T_body_sensor)`` and read
-body poses back with ``body_pose_from_sensor(result.pose_world, T_body_sensor)``.
+body poses back with ``body_pose_from_sensor(result.pose_world, T_body_sensor)`` (both in
+:mod:`fp_flight.geometry`).
 
 Time: KISS-ICP deskews every point to the middle of the sweep (normalised time 0.5). Times
 are normalised as ``times / scan_period_s`` clipped to [0, 1], so ``result.stamp_ns``, the
@@ -30,6 +31,7 @@ from kiss_icp.config import KISSConfig
 from kiss_icp.kiss_icp import KissICP
 from scipy.spatial import cKDTree
 
+from fp_flight.geometry import checked_pose
 from fp_flight.perception.filters import FilterCounts, filter_scan
 from fp_flight.perception.scan import Scan
 
@@ -144,7 +146,7 @@ class LidarOdometry:
 
     def __init__(self, config: OdometryConfig, T_world_sensor_start: np.ndarray) -> None:
         self.config = config
-        self.T_world_start = _checked_pose(T_world_sensor_start)
+        self.T_world_start = checked_pose(T_world_sensor_start)
         self._kiss = KissICP(config.kiss_config())
         self._last_stamp_ns: int | None = None
         self.n_rejected = 0
@@ -321,23 +323,6 @@ def _cell_spread(q: np.ndarray, cell: float) -> np.ndarray:
     np.maximum.at(zmax, inv, q[:, 2])
     np.minimum.at(zmin, inv, q[:, 2])
     return (zmax - zmin)[inv]
-
-
-def sensor_pose_from_body(T_world_body: np.ndarray, T_body_sensor: np.ndarray) -> np.ndarray:
-    """World-from-sensor (4, 4) from world-from-body and the body-from-sensor extrinsic."""
-    return _checked_pose(T_world_body) @ _checked_pose(T_body_sensor)
-
-
-def body_pose_from_sensor(T_world_sensor: np.ndarray, T_body_sensor: np.ndarray) -> np.ndarray:
-    """World-from-body (4, 4) from world-from-sensor and the body-from-sensor extrinsic."""
-    return _checked_pose(T_world_sensor) @ np.linalg.inv(_checked_pose(T_body_sensor))
-
-
-def _checked_pose(T: np.ndarray) -> np.ndarray:
-    T = np.asarray(T, np.float64)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise ValueError("a pose must be a finite (4, 4) matrix")
-    return T.copy()
 
 
 def _ms(t0: float) -> float:

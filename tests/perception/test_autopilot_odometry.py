@@ -6,20 +6,17 @@ import open3d as o3d
 
 from emulator.sensors.lidar import Lidar, LidarConfig
 from emulator.world import make_forest
+from fp_flight.geometry import yaw_of
 from fp_flight.perception import OdometryConfig, Scan, VoxelMap
-from fp_flight.perception.autopilot_odometry import AutopilotOdometry, PoseHistory
+from fp_flight.perception.autopilot_odometry import AutopilotOdometry, pose_history
 from tests.perception.test_flight import PERIOD, V, body_path, clear_start, occupancy_scores
-
-
-def _yaw_deg(pose):
-    return float(np.degrees(np.arctan2(pose[1, 0], pose[0, 0])))
 
 
 def _fly(seconds=5.0, history_rate=50.0):
     w = make_forest("sparse", size=(20.0, 20.0), seed=0)
     start = clear_start(w)
     lidar = Lidar(LidarConfig(points=10_000, noise=0.0), w.scene)
-    history = PoseHistory()
+    history = pose_history()
     odo = AutopilotOdometry(OdometryConfig(), lidar.body_from_sensor, history)
     m = VoxelMap(V, (w.lo, w.hi))
     results = []
@@ -29,7 +26,7 @@ def _fly(seconds=5.0, history_rate=50.0):
         t = k * PERIOD
         while t_hist <= t + PERIOD + 1e-9:  # telemetry up to the end of the sweep
             b = body_path(start, t_hist)
-            history.add(int(round(t_hist * 1e9)), b[:3, 3], _yaw_deg(b))
+            history.add(int(round(t_hist * 1e9)), b[:3, 3], yaw_of(b))
             t_hist += dt
         pts, times = lidar.scan(lidar.sensor_pose(body_path(start, t)),
                                 lidar.sensor_pose(body_path(start, t + PERIOD)))
@@ -54,7 +51,7 @@ def test_points_land_on_true_surfaces_and_the_map_is_exact():
 
 
 def test_missing_or_stale_poses_reject_the_scan():
-    history = PoseHistory()
+    history = pose_history()
     odo = AutopilotOdometry(OdometryConfig(), np.eye(4), history)
     rng = np.random.default_rng(0)
     pts = rng.uniform(-5, 5, (1000, 3))

@@ -9,6 +9,7 @@ from scipy.spatial.transform import Rotation
 from emulator.sensors.lidar import HEIGHT_OBSERVABLE_FOV_V, Lidar, LidarConfig
 from emulator.sensors.poses import pose_matrix
 from emulator.world import make_forest
+from fp_flight.geometry import body_pose_from_sensor, sensor_pose_from_body
 from fp_flight.perception import (
     OCCUPIED,
     UNKNOWN,
@@ -17,8 +18,6 @@ from fp_flight.perception import (
     OdometryConfig,
     Scan,
     VoxelMap,
-    body_pose_from_sensor,
-    sensor_pose_from_body,
 )
 
 V = 0.2
