@@ -3,7 +3,10 @@
 A mission names the world, the team, the sensor, the flight limits, the planner, the
 radio model, what to log and the success criterion. Every field has a default; unknown
 fields are errors. All positions are in the world frame (ENU, metres, origin at the
-mission origin, z up); angles in degrees; durations in seconds; rates in hertz.
+mission origin, z up); angles in degrees; durations in seconds; rates in hertz. Every
+number must be finite and within the physical range its field states (e.g. ``v_max``
+<= 20 m/s, ``sensor.points`` <= 1,000,000): a value out of range is refused when the
+mission loads, never found mid-flight.
 
     mission = load_mission("missions/default.toml", overrides=["team.count=3"])
 
@@ -23,7 +26,14 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from fp_flight.errors import BadInput
 
-Vec3 = tuple[float, float, float]
+MAX_COORD = 10_000.0
+"""Largest world coordinate (m) a mission may name."""
+MAX_SEED = 2**31 - 1
+
+Coord = Annotated[float, Field(ge=-MAX_COORD, le=MAX_COORD)]
+"""A world coordinate, m."""
+Vec3 = tuple[Coord, Coord, Coord]
+Seed = Annotated[int, Field(ge=0, le=MAX_SEED)]
 
 
 class MissionError(BadInput):
@@ -31,7 +41,7 @@ class MissionError(BadInput):
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class WorldConfig(_Section):
@@ -45,14 +55,15 @@ class WorldConfig(_Section):
 
     kind: Literal["forest", "hall", "mesh"] = "forest"
     density: Literal["sparse", "mid", "dense", "multi"] = "sparse"
-    size: tuple[float, float] = (50.0, 50.0)
-    height: float = Field(2.0, gt=0, description="height of the exploration volume, m")
-    floor: float = Field(0.5, ge=0, description="lowest altitude of the volume, m")
+    size: tuple[Annotated[float, Field(gt=0, le=1000)], Annotated[float, Field(gt=0, le=1000)]] \
+        = (50.0, 50.0)
+    height: float = Field(2.0, gt=0, le=100, description="height of the exploration volume, m")
+    floor: float = Field(0.5, ge=0, le=100, description="lowest altitude of the volume, m")
     mesh: str | None = None
     bounds_min: Vec3 | None = None
     bounds_max: Vec3 | None = None
     branches: bool = False
-    seed: int = 0
+    seed: Seed = 0
 
     @model_validator(mode="after")
     def _check(self) -> WorldConfig:
@@ -80,10 +91,10 @@ class WorldConfig(_Section):
 class StartPose(_Section):
     """Start pose of one drone: position in the world frame (m) and yaw (deg, ENU, from +x)."""
 
-    x: float
-    y: float
-    z: float = 0.0
-    yaw: float = 0.0
+    x: Coord
+    y: Coord
+    z: Coord = 0.0
+    yaw: float = Field(0.0, ge=-360, le=360, description="deg")
 
 
 class TeamConfig(_Section):
@@ -92,9 +103,9 @@ class TeamConfig(_Section):
     count: int = Field(1, ge=1, le=64)
     flavor: Literal["px4", "ardupilot"] = "px4"
     starts: list[StartPose] | None = None
-    spacing: float = Field(2.0, gt=0)
-    takeoff_altitude: float = Field(1.2, gt=0, description="m above the start")
-    drone_radius: float = Field(0.25, gt=0, description="collision radius, m")
+    spacing: float = Field(2.0, gt=0, le=100, description="m")
+    takeoff_altitude: float = Field(1.2, gt=0, le=100, description="m above the start")
+    drone_radius: float = Field(0.25, gt=0, le=5, description="collision radius, m")
 
     @model_validator(mode="after")
     def _check(self) -> TeamConfig:
@@ -128,18 +139,19 @@ class SensorConfig(_Section):
     """
 
     model: Literal["lidar", "depth"] = "lidar"
-    range: float = Field(10.0, gt=0)
-    min_range: float = Field(0.3, ge=0)
-    axis_range: Vec3 | None = None
-    rate: float = Field(10.0, gt=0)
-    points: int = Field(20_000, ge=100)
-    fov_h: float = Field(360.0, gt=0, le=360)
-    fov_v_min: float = -7.0
-    fov_v_max: float = 52.0
+    range: float = Field(10.0, gt=0, le=300, description="m")
+    min_range: float = Field(0.3, ge=0, le=100, description="m")
+    axis_range: tuple[Annotated[float, Field(gt=0, le=300)], Annotated[float, Field(gt=0, le=300)],
+                      Annotated[float, Field(gt=0, le=300)]] | None = None
+    rate: float = Field(10.0, gt=0, le=100, description="Hz")
+    points: int = Field(20_000, ge=100, le=1_000_000, description="per scan")
+    fov_h: float = Field(360.0, gt=0, le=360, description="deg")
+    fov_v_min: float = Field(-7.0, ge=-90, le=90, description="deg")
+    fov_v_max: float = Field(52.0, ge=-90, le=90, description="deg")
     mount_pitch: float = Field(30.0, ge=-90, le=90, description="deg, nose down")
-    width: int = Field(160, ge=8, description="depth camera image width, px")
-    height: int = Field(120, ge=8, description="depth camera image height, px")
-    noise: float = Field(0.02, ge=0, description="range noise std, m")
+    width: int = Field(160, ge=8, le=4096, description="depth camera image width, px")
+    height: int = Field(120, ge=8, le=4096, description="depth camera image height, px")
+    noise: float = Field(0.02, ge=0, le=1, description="range noise std, m")
     dropout: float = Field(0.0, ge=0, lt=1)
     no_return: bool = Field(
         True, description="report rays without a return beyond range, so maps carve free "
@@ -157,19 +169,21 @@ class SensorConfig(_Section):
 class LimitsConfig(_Section):
     """Flight limits that every setpoint obeys (the paper's flights: 1 m/s, 1 m/s^2)."""
 
-    v_max: float = Field(1.0, gt=0, description="m/s")
-    a_max: float = Field(1.0, gt=0, description="m/s^2")
-    vz_max: float = Field(0.5, gt=0, description="m/s")
-    yaw_rate_max: float = Field(45.0, gt=0, description="deg/s")
-    altitude: tuple[float, float] = Field(
+    v_max: float = Field(1.0, gt=0, le=20, description="m/s")
+    a_max: float = Field(1.0, gt=0, le=20, description="m/s^2")
+    vz_max: float = Field(0.5, gt=0, le=10, description="m/s")
+    yaw_rate_max: float = Field(45.0, gt=0, le=360, description="deg/s")
+    altitude: tuple[Annotated[float, Field(ge=-100, le=1000)],
+                    Annotated[float, Field(ge=-100, le=1000)]] = Field(
         (1.0, 1.4), description="flight band for viewpoints and paths (world z, m)"
     )
-    setpoint_rate: float = Field(20.0, ge=20, description="Hz")
+    setpoint_rate: float = Field(20.0, ge=20, le=200, description="Hz")
     safety_margin: float = Field(
-        0.5, ge=0, description="added to the drone radius, m (>= the braking distance "
+        0.5, ge=0, le=10, description="added to the drone radius, m (>= the braking distance "
         "v_max^2 / 2 a_max, so a swing wide on a turn cannot reach a trunk)")
-    min_separation: float = Field(1.5, gt=0, description="between drones, m")
-    geofence_margin: float = Field(1.0, ge=0, description="beyond the exploration bounds, m")
+    min_separation: float = Field(1.5, gt=0, le=100, description="between drones, m")
+    geofence_margin: float = Field(1.0, ge=0, le=100, description="beyond the exploration "
+                                   "bounds, m")
     fly_unknown: bool = Field(
         False, description="plan through unknown space (risky: it may hide obstacles)"
     )
@@ -184,8 +198,8 @@ class LimitsConfig(_Section):
 class MapConfig(_Section):
     """Onboard occupancy map."""
 
-    voxel: float = Field(0.2, gt=0, description="m")
-    icp_voxel: float = Field(0.5, gt=0, description="KISS-ICP voxel, m")
+    voxel: float = Field(0.2, ge=0.02, le=5, description="m")
+    icp_voxel: float = Field(0.5, ge=0.02, le=5, description="KISS-ICP voxel, m")
     odometry: Literal["lidar", "autopilot"] = Field(
         "lidar", description="where scans are placed from: 'lidar' = KISS-ICP scan matching; "
         "'autopilot' = the autopilot's pose estimate (RTK GNSS, motion capture; in the "
@@ -198,15 +212,16 @@ class PlannerConfig(_Section):
     kind: Literal["greedy", "froshe", "fame"] = "greedy"
     fp: bool = True
     clustering: Literal["dpgmm", "kmeans"] = "dpgmm"
-    max_components: int | None = Field(None, ge=1)
-    lambda_fp: float = 0.6
-    lambda_m: float = 0.6
-    lambda_d: float = 0.4
-    kappa_fp: float = 1.0
-    kappa_a: float = 1.0
-    kappa_r: float = 1.0
-    replan_period: float = Field(1.0, gt=0, description="s")
-    merge_radius: float = Field(0.5, ge=0, description="viewpoints closer than this merge, m")
+    max_components: int | None = Field(None, ge=1, le=100)
+    lambda_fp: float = Field(0.6, ge=-100, le=100)
+    lambda_m: float = Field(0.6, ge=-100, le=100)
+    lambda_d: float = Field(0.4, ge=-100, le=100)
+    kappa_fp: float = Field(1.0, ge=-100, le=100)
+    kappa_a: float = Field(1.0, ge=-100, le=100)
+    kappa_r: float = Field(1.0, ge=-100, le=100)
+    replan_period: float = Field(1.0, gt=0, le=60, description="s")
+    merge_radius: float = Field(0.5, ge=0, le=10, description="viewpoints closer than this "
+                                "merge, m")
 
 
 class RadioConfig(_Section):
@@ -214,23 +229,25 @@ class RadioConfig(_Section):
 
     range: float | Literal["unlimited"] = "unlimited"
     loss: float = Field(0.0, ge=0, le=1)
-    latency: float = Field(0.005, ge=0, description="s")
-    bandwidth: float = Field(1_000_000.0, gt=0, description="bytes/s per drone")
+    latency: float = Field(0.005, ge=0, le=10, description="s")
+    bandwidth: float = Field(1_000_000.0, gt=0, le=1e10, description="bytes/s per drone")
     team_key: str = "fp-flight-demo-key"
 
-    @field_validator("range")
+    @field_validator("range", mode="before")
     @classmethod
-    def _positive(cls, v: float | str) -> float | str:
-        if isinstance(v, float | int) and not (v > 0 and math.isfinite(v)):
-            raise ValueError("radio.range must be a positive number of metres or 'unlimited'")
+    def _positive(cls, v: Any) -> Any:
+        if isinstance(v, float | int) and not isinstance(v, bool) and not (
+                0 < v <= MAX_COORD and math.isfinite(v)):
+            raise ValueError(f"radio.range must be a finite number of metres in (0, "
+                             f"{MAX_COORD:g}] or 'unlimited'")
         return v
 
 
 class LoggingConfig(_Section):
     """What goes into the MCAP log besides the always-logged topics."""
 
-    scan_every: int = Field(10, ge=0, description="log every n-th scan (0: none)")
-    map_period: float = Field(2.0, gt=0, description="occupancy snapshot period, s")
+    scan_every: int = Field(10, ge=0, le=100_000, description="log every n-th scan (0: none)")
+    map_period: float = Field(2.0, gt=0, le=3600, description="occupancy snapshot period, s")
     mavlink: bool = True
 
 
@@ -238,7 +255,7 @@ class SuccessConfig(_Section):
     """The mission succeeds when team coverage reaches ``coverage`` within ``time_limit``."""
 
     coverage: float = Field(0.95, gt=0, le=1)
-    time_limit: float = Field(1200.0, gt=0, description="s")
+    time_limit: float = Field(1200.0, gt=0, le=86_400, description="s (at most a day)")
 
 
 class Mission(_Section):
@@ -246,7 +263,7 @@ class Mission(_Section):
 
     name: str = "mission"
     description: str = ""
-    seed: int = 0
+    seed: Seed = 0
     world: WorldConfig = WorldConfig()
     team: TeamConfig = TeamConfig()
     sensor: SensorConfig = SensorConfig()
@@ -319,5 +336,8 @@ def load_mission(path: str | Path, overrides: list[str] | None = None) -> Missio
         raise MissionError(f"{path}: cannot read: {err}") from None
     except tomllib.TOMLDecodeError as err:
         raise MissionError(f"{path}: not valid TOML: {err}") from None
+    if not data:  # an empty file would silently fly the full default 50 m mission
+        raise MissionError(f"{path}: empty mission file (set at least its name; every "
+                           "other field has a default)")
     data.setdefault("name", path.stem)
     return mission_from_dict(data, str(path), overrides)
