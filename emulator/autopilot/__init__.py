@@ -11,11 +11,13 @@ In process (lockstep)::
 On sockets: ``fp-emulator serve --vehicles N --flavor px4|ardupilot [--speedup X]
 [--base-port P]`` (``server.Server``; its ``fleet.callbacks`` take ``cb(vehicles, t_ns)``).
 
-Modules: ``vehicle`` (state, modes, timers), ``commands`` (COMMAND_LONG/INT, setpoints,
-failsafe rules), ``protocols`` (params, mission, timesync), ``setpoints`` (type_mask and
-frames), ``kinematics`` (point mass), ``telemetry`` (streams), ``flavors`` (PX4 /
-ArduCopter tables), ``params``, ``battery``, ``geo``, ``mav`` (pymavlink setup, packing),
-``fleet``, ``server``.
+Modules: ``vehicle`` (the airframe, modes, arming; the public ``Vehicle``), ``flight`` (what
+the mode demands: hold, takeoff, land, RTL, targets), ``failsafes`` (timers and failsafe
+actions), ``endpoint`` (MAVLink parsing, signing, outgoing frames), ``commands``
+(COMMAND_LONG/INT, SET_MODE, setpoints), ``acks`` (results, refusals), ``protocols``
+(params, mission, timesync), ``setpoints`` (type_mask and frames), ``kinematics`` (point
+mass), ``telemetry`` (streams), ``flavors`` (every PX4 / ArduCopter difference), ``params``,
+``battery``, ``geo``, ``mav`` (pymavlink setup, packing), ``fleet``, ``server``.
 """
 
 from emulator.autopilot.config import Flavor, VehicleConfig

@@ -1,5 +1,5 @@
-"""COMMAND_LONG / COMMAND_INT (always answered with COMMAND_ACK), SET_MODE, setpoints,
-and the failsafe rules they share with the vehicle's timers."""
+"""COMMAND_LONG / COMMAND_INT (always answered with COMMAND_ACK), SET_MODE and setpoints;
+what differs per autopilot is asked of the flavour (``v.rules``)."""
 
 from __future__ import annotations
 
@@ -31,19 +31,6 @@ class Cmd:
     src: tuple[int, int]
 
 
-# ------------------------------------------------------------------ failsafe rules --
-def run_failsafe_action(v: Vehicle, action: str, why: str) -> None:
-    """Execute a failsafe action (land, rtl, hold, terminate, disarm) and report it."""
-    v.failsafe_active = True
-    v.event("failsafe", f"{why}: {action}")
-    v.statustext(M.MAV_SEVERITY_CRITICAL, f"Failsafe: {why}, {action}")
-    if action in ("terminate", "disarm"):
-        v.disarm(f"failsafe {action}")
-        return
-    v.set_mode(v.rules.mode_for(action), "failsafe")
-
-
-# ---------------------------------------------------------------------- commands --
 def request_mode(v: Vehicle, spec, cause: str = "command") -> tuple[int, str | None]:
     """Validate and enter a mode. Returns (MAV_RESULT, refusal text or None)."""
     now = v.clock.now_ns()
@@ -51,7 +38,7 @@ def request_mode(v: Vehicle, spec, cause: str = "command") -> tuple[int, str | N
         return v.rules.denied_result, f"{spec.name}: no valid mission"
     if v.crashed:
         return v.rules.denied_result, "crashed"
-    if spec.behaviour == "offboard" and not v.offboard_signal_ok(now):
+    if spec.behaviour == "offboard" and not v.flight.offboard_signal_ok(now):
         return v.rules.denied_result, "Switching to OFFBOARD denied: no offboard signal"
     if spec.behaviour == "offboard" and v.mode.behaviour == "offboard":
         return ACCEPTED, None
@@ -71,7 +58,7 @@ def arm_refusal(v: Vehicle) -> str | None:
         return rules.no_pilot_refusal
     if rules.battery_level(v.battery, p) >= rules.arm_refused_battery_level:
         return "battery low"
-    if v.mode.behaviour == "offboard" and not v.offboard_signal_ok(v.clock.now_ns()):
+    if v.mode.behaviour == "offboard" and not v.flight.offboard_signal_ok(v.clock.now_ns()):
         return "offboard signal lost"
     return None
 
@@ -140,12 +127,12 @@ def _hold(v: Vehicle, c: Cmd) -> int:
 def _change_speed(v: Vehicle, c: Cmd) -> int:
     speed = c.p[1]
     if speed == -1 or speed == -2:
-        v.cruise_override = None
+        v.flight.cruise_override = None
         return ACCEPTED
     if not (math.isfinite(speed) and 0.0 < speed <= 30.0):
         v.counters.out_of_range += 1
         return DENIED
-    v.cruise_override = speed
+    v.flight.cruise_override = speed
     return ACCEPTED
 
 
@@ -169,8 +156,9 @@ def _reposition(v: Vehicle, c: Cmd) -> int:
     spec = v.rules.mode_for(v.rules.reposition_behaviour)
     if v.mode.name != spec.name:
         v.set_mode(spec, "command")
-    v.target = None
-    v.hold_at([n - h[1], e - h[0], z], math.radians(c.p[3]) if math.isfinite(c.p[3]) else None)
+    v.flight.target = None
+    yaw = math.radians(c.p[3]) if math.isfinite(c.p[3]) else None
+    v.flight.hold_at([n - h[1], e - h[0], z], yaw)
     return ACCEPTED
 
 
@@ -309,13 +297,13 @@ def _apply_target(v: Vehicle, t: setpoints.Target) -> None:
     if t.empty:
         v.counters.setpoints_ignored += 1
         return
-    v.setpoint_received(now)
+    v.flight.setpoint_received(now)
     if v.rules.setpoint_flies(v):
-        v.target = t
+        v.flight.target = t
         return
     v.counters.setpoints_ignored += 1
     if v.rules.keeps_ignored_setpoints:
-        v.target = t  # kept while it cannot fly too (PX4 flies the latest one on entry)
+        v.flight.target = t  # kept while it cannot fly too (PX4 flies the latest one on entry)
 
 
 def _on_local_ned(v: Vehicle, m) -> None:

@@ -105,7 +105,7 @@ def _on_mission_set_current(v: Vehicle, m) -> None:
 
 def _on_heartbeat(v: Vehicle, m) -> None:
     if m.type == M.MAV_TYPE_GCS or m.autopilot == M.MAV_AUTOPILOT_INVALID:
-        v.gcs_heartbeat()
+        v.failsafes.gcs_heartbeat()
 
 
 def _on_timesync(v: Vehicle, m) -> None:

@@ -2,12 +2,15 @@
 with, and the per-message stream scheduler (SET_MESSAGE_INTERVAL).
 
 Values come from the vehicle in its LOCAL_NED frame (m, m/s, rad); GLOBAL_POSITION_INT and
-friends use the fixed geodetic origin plus the vehicle's world offset.
+friends use the fixed geodetic origin plus the vehicle's world offset. Position and velocity
+are reported as sampled once per step (``TelemetryBuilder.sample``), with the configured
+noise; ``Vehicle.truth`` stays exact.
 """
 
 from __future__ import annotations
 
 import math
+import random
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -55,6 +58,11 @@ class TelemetryBuilder:
 
     def __init__(self, v: Vehicle) -> None:
         self.v = v
+        self.reported_pos = list(v.state.pos)
+        """LOCAL_NED position (m) the messages report: the truth plus noise."""
+        self.reported_vel = [0.0, 0.0, 0.0]
+        """LOCAL_NED velocity (m/s) the messages report."""
+        self._rng = random.Random(v.config.seed + 7919)
         self.builders: dict[int, Callable[[], Fields | None]] = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
             M.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
@@ -74,6 +82,18 @@ class TelemetryBuilder:
             M.MAVLINK_MSG_ID_FLIGHT_INFORMATION: self.flight_information,
             M.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
         }
+
+    def sample(self) -> None:
+        """Take this step's reported position and velocity (``position_noise_std`` /
+        ``velocity_noise_std`` of the config, Gaussian, per axis)."""
+        s, cfg = self.v.state, self.v.config
+        if cfg.position_noise_std > 0.0 or cfg.velocity_noise_std > 0.0:
+            g = self._rng.gauss
+            self.reported_pos = [x + g(0.0, cfg.position_noise_std) for x in s.pos]
+            self.reported_vel = [x + g(0.0, cfg.velocity_noise_std) for x in s.vel]
+        else:
+            self.reported_pos = s.pos
+            self.reported_vel = s.vel
 
     # -- helpers -----------------------------------------------------------------------
     def _attitude(self) -> tuple[float, float, float]:
@@ -118,12 +138,12 @@ class TelemetryBuilder:
                                                      self.v.state.yaw_rate)
 
     def local_position_ned(self) -> Fields:
-        p, vel = self.v.reported_pos, self.v.reported_vel
+        p, vel = self.reported_pos, self.reported_vel
         return M.MAVLink_local_position_ned_message, (self.v.boot_ms(), *p, *vel)
 
     def global_position_int(self) -> Fields:
         v = self.v
-        p, vel = v.reported_pos, v.reported_vel
+        p, vel = self.reported_pos, self.reported_vel
         lat, lon, alt = v.local_to_geodetic(p)
         hdg = int(round(math.degrees(v.state.yaw) * 100)) % 36000
         return M.MAVLink_global_position_int_message, (
@@ -133,7 +153,7 @@ class TelemetryBuilder:
 
     def gps_raw_int(self) -> Fields:
         v = self.v
-        p, vel = v.reported_pos, v.reported_vel
+        p, vel = self.reported_pos, self.reported_vel
         lat, lon, alt = v.local_to_geodetic(p)
         gs = math.hypot(vel[0], vel[1])
         cog = int(round(math.degrees(math.atan2(vel[1], vel[0])) * 100)) % 36000 if gs > 0.1 \
@@ -147,7 +167,7 @@ class TelemetryBuilder:
         b = self.v.battery
         cell_mv = _u16(b.cell_voltage * 1000)
         cells = [cell_mv] * min(b.cells, 10) + [UINT16_MAX] * (10 - min(b.cells, 10))
-        level = self.v.battery_level
+        level = self.v.failsafes.battery_level
         state = (M.MAV_BATTERY_CHARGE_STATE_OK, M.MAV_BATTERY_CHARGE_STATE_LOW,
                  M.MAV_BATTERY_CHARGE_STATE_CRITICAL,
                  M.MAV_BATTERY_CHARGE_STATE_EMERGENCY)[level]
@@ -166,20 +186,20 @@ class TelemetryBuilder:
 
     def altitude(self) -> Fields:
         v = self.v
-        up = -v.reported_pos[2]
+        up = -self.reported_pos[2]
         amsl = v.home_geodetic[2] + up
         return M.MAVLink_altitude_message, (v.time_usec(), amsl, amsl, up, up, math.nan, math.nan)
 
     def vfr_hud(self) -> Fields:
         v = self.v
-        p, vel = v.reported_pos, v.reported_vel
+        p, vel = self.reported_pos, self.reported_vel
         gs = math.hypot(vel[0], vel[1])
         hdg = int(round(math.degrees(v.state.yaw))) % 360
         thr = 0 if not v.armed else (15 if v.landed else 50)
         return M.MAVLink_vfr_hud_message, (gs, gs, hdg, thr, v.home_geodetic[2] - p[2], -vel[2])
 
     def position_target_local_ned(self) -> Fields | None:
-        t = self.v.target_echo()
+        t = self.v.flight.target_echo()
         if t is None:
             return None
         return M.MAVLink_position_target_local_ned_message, (self.v.boot_ms(), *t)

@@ -157,15 +157,15 @@ class ArduCopterRules(FlavorRules):
         if not (math.isfinite(alt) and 0.0 < alt <= 1000.0):
             v.counters.out_of_range += 1
             return refuse(v, f"Takeoff: bad altitude {alt}", FAILED)
-        v.target = None
-        v.hold_at(v.state.pos)
-        v.takeoff_alt = alt
+        v.flight.target = None
+        v.flight.hold_at(v.state.pos)
+        v.flight.takeoff_alt = alt
         v.event("takeoff", f"takeoff to {alt:.1f} m")
         return ACCEPTED
 
     def setpoint_flies(self, v: Vehicle) -> bool:
         # ArduCopter GUIDED: targets only fly once airborne after a takeoff
-        return v.mode.behaviour == "guided" and v.armed and not v.landed and not v.taking_off
+        return v.mode.behaviour == "guided" and v.armed and not v.landed and not v.flight.taking_off
 
     def setpoint_loss_s(self, params: ParamStore) -> float:
         return 1.0

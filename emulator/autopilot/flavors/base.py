@@ -169,6 +169,10 @@ class FlavorRules:
         """Failsafe action after the hold that follows a lost offboard setpoint stream."""
         raise NotImplementedError
 
+    def offboard_loss_delay_s(self, params: ParamStore) -> float:
+        """Seconds of that hold before ``offboard_loss_action`` runs."""
+        raise NotImplementedError
+
     def guided_timeout_s(self, params: ParamStore) -> float:
         """Seconds after which a velocity/acceleration-only guided target expires."""
         raise NotImplementedError

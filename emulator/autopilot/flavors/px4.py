@@ -157,10 +157,10 @@ class PX4Rules(FlavorRules):
         if not 0.0 < rel <= 1000.0:
             v.counters.out_of_range += 1
             return refuse(v, f"Takeoff denied: altitude {rel:.1f} m", DENIED)
-        v.takeoff_alt = rel
+        v.flight.takeoff_alt = rel
         v.set_mode(self.mode_for("takeoff"), "command")
-        v.takeoff_alt = rel
-        v.hold_at(v.state.pos)
+        v.flight.takeoff_alt = rel
+        v.flight.hold_at(v.state.pos)
         return ACCEPTED
 
     def setpoint_flies(self, v: Vehicle) -> bool:
@@ -174,6 +174,9 @@ class PX4Rules(FlavorRules):
         emulator never has, so they fall back to land (as PX4 does without RC)."""
         return {3: "rtl", 4: "land", 5: "hold", 6: "terminate", 7: "disarm"}.get(
             int(params["COM_OBL_RC_ACT"]), "land")
+
+    def offboard_loss_delay_s(self, params: ParamStore) -> float:
+        return params["COM_FAIL_ACT_T"]
 
     def make_battery(self, params: ParamStore) -> Battery:
         return Battery(capacity_mah=params["BAT1_CAPACITY"], cells=int(params["BAT1_N_CELLS"]),

@@ -32,7 +32,7 @@ def _fly_ardu(v, gcs, alt: float = 3.0):
     assert gcs.set_mode("GUIDED") == M.MAV_RESULT_ACCEPTED
     assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
     assert gcs.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt) == M.MAV_RESULT_ACCEPTED
-    assert gcs.run(10, until=lambda: not v.taking_off)
+    assert gcs.run(10, until=lambda: not v.flight.taking_off)
 
 
 def test_px4_offboard_needs_a_second_of_setpoints(lockstep):
@@ -168,10 +168,11 @@ def test_collision_is_a_crash(lockstep):
 def test_low_battery_failsafe(lockstep):
     v, gcs = lockstep("px4", battery_initial=0.095, hover_current_a=60.0)
     _fly_px4(v, gcs, alt=3.0)
-    assert v.battery_level == 1  # low: a warning only
-    assert gcs.run(30, each=lambda: gcs.setpoint(VEL_ONLY), until=lambda: v.battery_level >= 2)
+    assert v.failsafes.battery_level == 1  # low: a warning only
+    assert gcs.run(30, each=lambda: gcs.setpoint(VEL_ONLY),
+                   until=lambda: v.failsafes.battery_level >= 2)
     assert v.mode.name == "AUTO.RTL"  # COM_LOW_BAT_ACT = 3: RTL at critical ...
-    assert gcs.run(20, until=lambda: v.battery_level >= 3)
+    assert gcs.run(20, until=lambda: v.failsafes.battery_level >= 3)
     assert v.mode.name == "AUTO.LAND"  # ... land at emergency
     assert gcs.of_type("BATTERY_STATUS")[-1].charge_state >= M.MAV_BATTERY_CHARGE_STATE_CRITICAL
 
@@ -282,7 +283,7 @@ def test_wind_is_rejected_by_position_hold(lockstep):
     v, gcs = lockstep("px4", wind_enu=(3.0, 0.0, 0.0), wind_gust_std=0.5, seed=2)
     _fly_px4(v, gcs, alt=3.0)
     assert gcs.set_mode("AUTO.LOITER") == M.MAV_RESULT_ACCEPTED
-    hold = list(v.hold_pos)
+    hold = list(v.flight.hold_pos)
     gcs.run(20)
     err = math.dist(v.state.pos, hold)
     assert 0.01 < err < 1.0  # pushed, but held
@@ -318,9 +319,9 @@ def test_gcs_heartbeat_loss_failsafe(lockstep, flavor, params, timeout, mode):
     gcs.run(timeout - 0.5, each=lambda: gcs.setpoint(VEL_ONLY))
     assert v.mode.name != mode
     gcs.run(1.0, each=lambda: gcs.setpoint(VEL_ONLY))
-    assert v.mode.name == mode and v.gcs_lost
+    assert v.mode.name == mode and v.failsafes.gcs_lost
     gcs.run(0.2, each=beat)
-    assert not v.gcs_lost and any(e.text == "GCS link regained" for e in v.pop_events())
+    assert not v.failsafes.gcs_lost and any(e.text == "GCS link regained" for e in v.pop_events())
 
 
 def test_guided_timeout_brakes_and_holds_where_it_stops(lockstep):

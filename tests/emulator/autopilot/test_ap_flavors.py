@@ -10,7 +10,7 @@ from emulator.autopilot.config import Flavor
 from emulator.autopilot.flavors import FLAVORS, FlavorRules, rules_for
 
 _BEHAVIOUR_HOOKS = {
-    "offboard": ("setpoint_loss_s", "offboard_loss_action"),
+    "offboard": ("setpoint_loss_s", "offboard_loss_action", "offboard_loss_delay_s"),
     "guided": ("guided_timeout_s",),
     "takeoff": ("default_takeoff_alt",),
 }
