@@ -8,7 +8,7 @@ from dataclasses import dataclass
 CELL_RESISTANCE_OHM = 0.004
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Battery:
     """State of one pack. ``remaining`` is a fraction 0..1; current in A; voltage in V."""
 

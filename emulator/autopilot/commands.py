@@ -21,7 +21,7 @@ _GLOBAL_INT_FRAMES = {M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GL
                       M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Cmd:
     """A command with COMMAND_INT's x/y already scaled to degrees for global frames."""
 
@@ -265,7 +265,8 @@ def run_command(v: Vehicle, c: Cmd) -> None:
 
 def _on_command_long(v: Vehicle, m) -> None:
     p = (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7)
-    run_command(v, Cmd(m.command, p, None, (m.get_srcSystem(), m.get_srcComponent())))
+    run_command(v, Cmd(command=m.command, p=p, frame=None,
+                       src=(m.get_srcSystem(), m.get_srcComponent())))
 
 
 def _on_command_int(v: Vehicle, m) -> None:
@@ -273,7 +274,8 @@ def _on_command_int(v: Vehicle, m) -> None:
     if m.frame in _GLOBAL_INT_FRAMES:
         x, y = x / 1e7, y / 1e7
     p = (m.param1, m.param2, m.param3, m.param4, x, y, m.z)
-    run_command(v, Cmd(m.command, p, m.frame, (m.get_srcSystem(), m.get_srcComponent())))
+    run_command(v, Cmd(command=m.command, p=p, frame=m.frame,
+                       src=(m.get_srcSystem(), m.get_srcComponent())))
 
 
 def _on_set_mode(v: Vehicle, m) -> None:

@@ -14,7 +14,7 @@ PX4_SITL_ORIGIN = (47.397742, 8.545594, 488.0)
 """Geodetic origin (lat deg, lon deg, alt m AMSL) of the world frame, as PX4 SITL uses."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class VehicleConfig:
     """One emulated multicopter.
 

@@ -21,7 +21,7 @@ MAX_SUBSTEP_S = 0.05
 GUST_TAU_S = 2.0
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Limits:
     """Motion limits: speeds m/s, accelerations m/s^2, yaw rate rad/s, gains 1/s."""
 
@@ -36,7 +36,7 @@ class Limits:
     kp_z: float = 1.0
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Demand:
     """What the flight mode asks for this step, NED. ``None`` = axis not commanded.
 
@@ -51,7 +51,7 @@ class Demand:
     yaw_rate: float | None = None
 
 
-@dataclass
+@dataclass(kw_only=True)
 class State:
     """True state in LOCAL_NED: position m, velocity m/s, acceleration m/s^2, yaw rad."""
 

@@ -24,7 +24,7 @@ _INT_RANGES = {
 }
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ParamSpec:
     """One parameter: its default, MAV_PARAM_TYPE and allowed range."""
 
@@ -37,7 +37,7 @@ class ParamSpec:
 
 def _p(name: str, default: float, type_: int = REAL32, lo: float = -math.inf,
        hi: float = math.inf) -> ParamSpec:
-    return ParamSpec(name, default, type_, lo, hi)
+    return ParamSpec(name=name, default=default, type=type_, min=lo, max=hi)
 
 
 PX4_PARAMS: tuple[ParamSpec, ...] = (

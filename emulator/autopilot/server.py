@@ -33,7 +33,7 @@ MAX_DATAGRAM = 1400
 MAX_TCP_BACKLOG_BYTES = 1 << 20
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ServeOptions:
     """Options of one server process (see ``fp-emulator serve --help``)."""
 

@@ -39,7 +39,7 @@ class InvalidSetpoint(ValueError):
     """The message cannot be used (bad frame, non-finite or out-of-range field)."""
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Target:
     """An external target in LOCAL_NED (absolute), stamped with the vehicle clock (ns)."""
 
@@ -123,7 +123,8 @@ def from_local_ned(m, state: State, frames: frozenset[int], relative_body_yaw: b
             yaw = wrap_pi(state.yaw + yaw)
     if frame in _OFFSET:
         pos = [None if p is None else p + state.pos[i] for i, p in enumerate(pos)]
-    return Target(now_ns, mask, pos, vel, acc, yaw, rate)
+    return Target(t_ns=now_ns, type_mask=mask, pos=pos, vel=vel, acc=acc, yaw=yaw,
+                  yaw_rate=rate)
 
 
 def from_global_int(m, origin: tuple[float, float, float], home_enu: tuple[float, float, float],
@@ -145,4 +146,5 @@ def from_global_int(m, origin: tuple[float, float, float], home_enu: tuple[float
     vel = _pick(mask, VEL_BITS, (m.vx, m.vy, m.vz), MAX_VEL_M_S)
     acc = _pick(mask, ACC_BITS, (m.afx, m.afy, m.afz), MAX_ACC_M_S2)
     yaw, rate = _yaw_fields(m, mask)
-    return Target(now_ns, mask, pos, vel, acc, yaw, rate)
+    return Target(t_ns=now_ns, type_mask=mask, pos=pos, vel=vel, acc=acc, yaw=yaw,
+                  yaw_rate=rate)
