@@ -3,7 +3,7 @@
     nice -n 10 .venv/bin/python benchmarks/clearance.py MISSION.toml [--set key=value ...]
         [--seeds 0 1 2] [--out DIR]
 
-Steps an :class:`emulator.missions.Lockstep` and records, every control tick (world ENU m,
+Steps an :class:`emulator.harness.lockstep.Lockstep` and records, every control tick (world ENU m,
 mission time s), for each airborne drone: its true clearance to the nearest obstacle
 surface (``world.obstacle_scene`` distance: trunks, branches, walls), the true clearance of
 the position setpoint it was just sent, the error of its estimated position
@@ -36,11 +36,11 @@ from pathlib import Path
 import numpy as np
 import open3d as o3d
 
-from emulator.missions import Lockstep
+from emulator.clock import NS_PER_S
+from emulator.harness.lockstep import Lockstep
 from fp_flight.control.paths import path_blocked, remaining_path
 from fp_flight.mission import Mission, load_mission
 
-NS = 1_000_000_000
 NEAR_MISS_MARGIN = 0.1
 """A clearance below drone radius + this (m) is a near miss."""
 TAIL_S = 3.0
@@ -144,7 +144,7 @@ def run_one(mission: Mission, out_dir: Path, near_map: float,
                 except KeyboardInterrupt:
                     reason = "interrupted"
                     break
-                now = ls.clock.now_ns() / NS
+                now = ls.clock.now_ns() / NS_PER_S
                 if now >= next_note:
                     next_note += every_s
                     _progress(mission, now, series)
@@ -252,7 +252,7 @@ def _crash_report(ls: Lockstep, i: int, series: dict[int, Series], scene) -> dic
         if len(ahead) else None,
         "path_truth_clearance": path_truth_clearance(scene, path) if len(path) else None,
         "ahead_truth_clearance": path_truth_clearance(scene, ahead) if len(ahead) else None,
-        "trajectory_start_s": a._trajectory.t0_ns / NS if a._trajectory is not None else None,
+        "trajectory_start_s": a._trajectory.t0_ns / NS_PER_S if a._trajectory is not None else None,
         "map_clearance_now": map_clearance(a, a.position),
     }
     return info

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from emulator.missions import Lockstep
+from emulator.harness.lockstep import Lockstep
 from fp_flight.mission import load_mission
 from fp_flight.perception import UNKNOWN
 from fp_flight.perception import voxel_map as vm

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from emulator.missions import run_mission
+from emulator.harness.lockstep import run_mission
 from fp_flight.logging import LogReader
 from fp_flight.mission import load_mission
 

@@ -20,13 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
+from emulator.harness.lockstep import Lockstep
 from fp_flight import agent as agent_module
 from fp_flight.mission import load_mission
-
-try:  # the harness moved to emulator/harness/ (issue 11); keep the digest comparable
-    from emulator.harness.lockstep import Lockstep
-except ImportError:  # pragma: no cover - older checkouts
-    from emulator.missions import Lockstep
 
 ROOT = Path(__file__).resolve().parents[1]
 

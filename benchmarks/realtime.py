@@ -24,13 +24,11 @@ import numpy as np
 
 from emulator.autopilot import Vehicle
 from emulator.autopilot.server import ServeOptions, Server
-from emulator.clock import SimClock
-from emulator.lidar_service import LidarService, StartPose, WorldSetup
+from emulator.clock import NS_PER_S, SimClock
+from emulator.lidar_service import Home, LidarService, WorldSetup
 from emulator.observed_volume import ObservedVolume
 from emulator.sensors import LidarConfig
 from emulator.world import make_world
-
-NS = 1_000_000_000
 
 
 def _free_udp_base(n: int) -> int:
@@ -51,9 +49,9 @@ def _free_udp_base(n: int) -> int:
 def per_sweep(world, points: int, repeats: int) -> tuple[float, float]:
     """Median ms per sweep: (cast + send, truth marking)."""
     truth = world.ground_truth(0.2)
-    start = StartPose(25.0, 25.0, 1.0)
+    start = Home(25.0, 25.0, 1.0)
     while world.collides(np.array([start.x, start.y, 1.0]), 1.0):
-        start = StartPose(start.x + 0.5, start.y, 1.0)
+        start = Home(start.x + 0.5, start.y, 1.0)
     setup = WorldSetup(world, [start], LidarConfig(points=points, no_return=True),
                        scan_base_port=_free_udp_base(1))
     clock = SimClock()
@@ -63,7 +61,7 @@ def per_sweep(world, points: int, repeats: int) -> tuple[float, float]:
     service = LidarService(setup, v, clock, [lambda i, t, o, p: rays.append((o, p))])
     cast, mark = [], []
     for _ in range(repeats):
-        clock.advance(NS // 10)
+        clock.advance(NS_PER_S // 10)
         t0 = time.perf_counter()
         service(v, clock.now_ns())
         t1 = time.perf_counter()
@@ -79,7 +77,7 @@ def per_sweep(world, points: int, repeats: int) -> tuple[float, float]:
 def serve_load(world, n: int, seconds: float) -> tuple[float, int, float]:
     """(load, overruns, max lag ms) of a serve loop with n LiDAR vehicles at 1x."""
     xy = world.clear_starts(n, spacing=2.0, near=(5.0, 5.0))
-    setup = WorldSetup(world, [StartPose(x, y, 1.0) for x, y, _, _ in xy],
+    setup = WorldSetup(world, [Home(x, y, 1.0) for x, y, _, _ in xy],
                        LidarConfig(points=20_000, no_return=True),
                        scan_base_port=_free_udp_base(n))
     server = Server(ServeOptions(vehicles=n, base_port=_free_udp_base(n), status_interval=0,

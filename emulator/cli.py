@@ -85,17 +85,18 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``fp-emulator`` command; its exit code."""
     args = _parser().parse_args(argv)
-    try:
+    try:  # each command imports only what it needs (plain serve: the autopilot server)
         if args.command == "serve":
             from emulator.serve_cli import serve_cli
 
             return serve_cli(args)
         if args.command == "bench":
-            from emulator.bench import bench_cli
+            from emulator.harness.bench import bench_cli
 
             return bench_cli(args)
-        from emulator.missions import run_cli
+        from emulator.harness.run_cli import run_cli
 
         return run_cli(args)
     except UsageError as err:

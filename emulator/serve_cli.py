@@ -2,7 +2,8 @@
 
 Without ``--forest``, ``--world`` or ``--mission`` this is the autopilot server of
 :mod:`emulator.autopilot.server` alone (and imports nothing heavier). With one, the world
-is built (from the flags, or from the mission file, which ``emulator.realtime`` reads) and
+is built (from the flags, or from the mission file, which the mission harness reads:
+:func:`emulator.harness.setup.mission_world_setup`) and
 :class:`emulator.lidar_service.LidarService` streams each vehicle's scans; see
 ``fp-emulator serve --help`` for the ports.
 """
@@ -27,12 +28,13 @@ def serve_cli(args: argparse.Namespace) -> int:
         print(f"fp-emulator serve: --scan-base-port {args.scan_base_port} leaves no room "
               f"for the vehicles", file=sys.stderr)
         return 2
-    from emulator.lidar_service import LidarService, cli_world_setup
+    # a world needs Open3D (and a mission fp_flight): imported only when asked for
+    from emulator.lidar_service import LidarService, cli_world_setup, describe_sensor
     from emulator.world import WorldError
 
     try:
         if args.mission:
-            from emulator.realtime import mission_world_setup
+            from emulator.harness.setup import mission_world_setup
 
             setup = mission_world_setup(args.mission, args)
         else:
@@ -48,7 +50,7 @@ def serve_cli(args: argparse.Namespace) -> int:
         services.append(service)
         if not args.quiet:
             print(f"world {setup.world.name}: {setup.world.triangle_count} triangles, "
-                  f"LiDAR {setup.lidar.points} points at {setup.lidar.rate:g} Hz, scans of "
+                  f"{describe_sensor(setup.sensor)}, scans of "
                   f"vehicle i to udp {setup.scan_host}:{setup.scan_base_port}+i", flush=True)
 
     try:

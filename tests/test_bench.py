@@ -10,18 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from emulator.bench import (
-    Cell,
-    cell_stats,
-    expand_grid,
-    fig6_cells,
-    improvement_pct,
-    markdown_table,
-    mission_toml,
-    read_csv,
-    table1_cells,
-)
 from emulator.cli import main
+from emulator.harness.bench_grid import Cell, expand_grid, fig6_cells, mission_toml, table1_cells
+from emulator.harness.bench_tables import cell_stats, improvement_pct, markdown_table, read_csv
 from fp_flight.mission import load_mission
 
 TINY = ["--set", "world.size=[12,12]", "sensor.points=3000", "--time-limit", "40"]
@@ -108,7 +99,7 @@ def test_failing_run_is_recorded_not_fatal(tmp_path: Path) -> None:
 
 
 def test_crashing_run_becomes_a_failed_row(tmp_path: Path) -> None:
-    from emulator.bench import RunJob, run_job
+    from emulator.harness.bench import RunJob, run_job
 
     # A mesh world whose file does not exist: the harness raises, the row records it.
     job = RunJob(Cell("sparse", 1, "greedy", True), 0,
@@ -178,7 +169,7 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path: Path, capsys: pytest.Captu
 
 
 def test_jobs_go_seed_by_seed_and_rows_are_reported_as_they_finish(tmp_path: Path) -> None:
-    from emulator.bench import make_jobs, run_grid
+    from emulator.harness.bench import make_jobs, run_grid
 
     cells = expand_grid(["sparse"], [1], ["greedy"], "both")
     jobs = make_jobs(cells, 2, tmp_path, ["world.size=[12,12]", "sensor.points=3000",

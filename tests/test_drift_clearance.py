@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from emulator.missions import Lockstep
+from emulator.clock import NS_PER_S
+from emulator.harness.lockstep import Lockstep
 from fp_flight.mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
-NS = 1_000_000_000
 DRIFT = np.array([0.35, -0.35, 0.0])  # 0.49 m, map minus truth
 
 
@@ -29,7 +29,7 @@ def _drifting(register, clock):
         res = register(scan)
         if not res.ok:
             return res
-        b = DRIFT * min(clock.now_ns() / (10 * NS), 1.0)
+        b = DRIFT * min(clock.now_ns() / (10 * NS_PER_S), 1.0)
         pose = res.pose_world.copy()
         pose[:3, 3] += b
         return replace(res, pose_world=pose, points_world=res.points_world + b)
@@ -47,7 +47,7 @@ def test_drifted_odometry_does_not_move_the_drone_off_its_map_frame_path(tmp_pat
         while ls.step() is None:
             now = ls.clock.now_ns()
             traj = agent._trajectory
-            if now > 20 * NS and traj is not None and not traj.done(now):
+            if now > 20 * NS_PER_S and traj is not None and not traj.done(now):
                 errors.append(np.linalg.norm(agent.position[:2]
                                              - traj.sample(now).position[:2]))
     finally:

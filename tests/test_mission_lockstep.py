@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from emulator.missions import Lockstep, run_mission
+from emulator.harness.lockstep import Lockstep, run_mission
 from fp_flight.logging import LogReader
 from fp_flight.mission import load_mission
 

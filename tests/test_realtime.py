@@ -24,7 +24,7 @@ import pytest
 from emulator.autopilot.fleet import Fleet
 from emulator.autopilot.vehicle import Vehicle
 from emulator.clock import SimClock
-from emulator.lidar_service import LidarService, StartPose, WorldSetup
+from emulator.lidar_service import Home, LidarService, WorldSetup
 from emulator.observed_volume import ObservedVolume, team_coverage
 from emulator.sensors import LidarConfig
 from emulator.world import make_world
@@ -75,7 +75,7 @@ def test_observed_volume_marks_voxels_along_rays(truth, world) -> None:
 def test_lidar_service_streams_sweeps_and_installs_collisions(world) -> None:
     o = _free_spot(world, 1.0)  # home on a 1 m platform: from z = 0 the rays see nothing
     source = UdpScanSource(("127.0.0.1", 0))
-    setup = WorldSetup(world, [StartPose(*o)], LidarConfig(points=2000, no_return=True),
+    setup = WorldSetup(world, [Home(*o)], LidarConfig(points=2000, no_return=True),
                        scan_base_port=source.port)
     clock = SimClock()
     vehicles = [Vehicle(c, clock) for c in setup.vehicle_configs("px4")]
@@ -155,7 +155,7 @@ time_limit = 60.0
     grids = [m for m in LogReader(out / "rt-uav0.mcap").messages({"/uav0/map_grid"})
              if round(m.log_time_ns / 1e9) in cov]
     assert grids
-    from emulator.missions import build_world
+    from emulator.harness.setup import build_world
     from fp_flight.mission import load_mission
 
     truth_grid = build_world(load_mission(mission)).ground_truth(0.2)
@@ -219,7 +219,7 @@ def test_serve_mission_with_mesh_world_takes_the_mesh_bounds(tmp_path: Path) -> 
 
     import open3d as o3d
 
-    from emulator.realtime import mission_world_setup
+    from emulator.harness.setup import mission_world_setup
 
     mesh = o3d.geometry.TriangleMesh.create_box(8.0, 6.0, 0.1).translate((0.0, 0.0, -0.1))
     path = tmp_path / "floor.ply"
@@ -232,29 +232,29 @@ def test_serve_mission_with_mesh_world_takes_the_mesh_bounds(tmp_path: Path) -> 
     assert (args.vehicles, args.flavor) == (2, "ardupilot")
     assert np.allclose(setup.world.lo, [0.0, 0.0, -0.1])
     assert np.allclose(setup.world.hi, [8.0, 6.0, 0.0])
-    assert setup.lidar.points == 500 and len(setup.starts) == 2
+    assert setup.sensor.points == 500 and len(setup.starts) == 2
     assert [(s.x, s.y) for s in setup.starts] == [(1.0, 1.0), (1.0, 3.0)]
 
 
 @pytest.mark.timeout(60)
 def test_realtime_watch_ends_on_collision_and_time_limit(tmp_path: Path) -> None:
-    from emulator.missions import _Progress
-    from emulator.realtime import (
+    from emulator.harness.progress import Progress
+    from emulator.harness.realtime import (
         _Agent,
         _Emulator,
         _free_base,
         _stop_agents,
         _Truth,
         _watch,
-        world_setup,
     )
+    from emulator.harness.setup import setup_mission
     from fp_flight.logging import LogWriter
     from fp_flight.mission import mission_from_dict
 
     mission = mission_from_dict({  # home on a 1 m platform, where the LiDAR sees
         "world": {"size": [12.0, 12.0]}, "team": {"starts": [{"x": 1.0, "y": 1.0, "z": 1.0}]},
         "sensor": {"points": 500}, "success": {"time_limit": 2.0}})
-    setup = world_setup(mission, _free_base(1, 1, socket.SOCK_DGRAM))
+    setup = setup_mission(mission, _free_base(1, 1, socket.SOCK_DGRAM)).emulator
     truth_grid = setup.world.ground_truth(mission.map.voxel)
     idle = [sys.executable, "-c", "import time; time.sleep(60)"]
     for crash in (False, True):
@@ -266,7 +266,7 @@ def test_realtime_watch_ends_on_collision_and_time_limit(tmp_path: Path) -> None
         if crash:
             emu.vehicles[0].crash("test: hit a tree")
         try:
-            out = _watch(mission, emu, agents, log, _Progress(mission, False))
+            out = _watch(mission, emu, agents, log, Progress(mission, False))
         finally:
             _stop_agents(agents, None)
             emu.close()

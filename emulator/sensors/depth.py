@@ -8,6 +8,12 @@ Returns have depth (x) within ``[min_range, range]``; Gaussian noise ``noise`` (
 the depth, scaled by ``(depth / 1 m)^2`` if ``quadratic_noise`` (stereo-like); each
 pixel dropped with probability ``dropout``. Never NaN. ``scan`` has the LiDAR's
 signature; all pixels are exposed at the start pose, so every time is 0.
+
+Frames, as the LiDAR's: the sensor frame sits on the body pitched ``mount_pitch_deg``
+nose down (``body_from_sensor``, ``sensor_pose(world_from_body)``); the camera's optical
+axis is raised ``elevation_deg`` above the sensor frame's x axis (so the image spans
+elevations ``elevation_deg +- fov_v / 2`` in that frame), and points are returned in the
+sensor frame (with ``elevation_deg = 0``, the camera frame).
 """
 
 from __future__ import annotations
@@ -17,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import open3d as o3d
 
-from emulator.sensors.poses import check_pose
+from emulator.sensors.poses import check_pose, pose_matrix
 
 
 @dataclass(frozen=True)
@@ -36,6 +42,8 @@ class DepthConfig:
     dropout: float = 0.0
     seed: int = 0
     threads: int = 1
+    mount_pitch_deg: float = 0.0
+    elevation_deg: float = 0.0
 
     def __post_init__(self) -> None:
         if self.width < 1 or self.height < 1:
@@ -65,15 +73,26 @@ class DepthCamera:
         rays = np.column_stack([
             np.ones(u.size), -(u.ravel() - c.width / 2) / fx, -(v.ravel() - c.height / 2) / fy
         ])
-        self._rays = rays.astype(np.float32)  # x component 1: a ray's parameter is the depth
+        if c.elevation_deg:  # camera -> sensor frame (a rotation: the depth stays the parameter)
+            rays = rays @ pose_matrix(pitch=-np.radians(c.elevation_deg))[:3, :3].T
+        self._rays = rays.astype(np.float32)  # optical-axis component 1: parameter = depth
         self._rng = np.random.default_rng([c.seed, 5])
+
+    @property
+    def body_from_sensor(self) -> np.ndarray:
+        """The mount: 4x4 transform from the sensor frame to the body frame."""
+        return pose_matrix(pitch=np.radians(self.config.mount_pitch_deg))
+
+    def sensor_pose(self, world_from_body: np.ndarray) -> np.ndarray:
+        """world-from-sensor for a body pose (4x4)."""
+        return check_pose(world_from_body, "world_from_body") @ self.body_from_sensor
 
     def scan(
         self, pose_start: np.ndarray, pose_end: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """One frame from the world-from-camera pose ``pose_start`` (4x4; ``pose_end`` is
+        """One frame from the world-from-sensor pose ``pose_start`` (4x4; ``pose_end`` is
         accepted for the LiDAR's signature and ignored). Returns points (M, 3) float32 in
-        the camera frame, row-major pixel order, and times (M,) float32 zeros."""
+        the sensor frame, row-major pixel order, and times (M,) float32 zeros."""
         c = self.config
         pose = check_pose(pose_start, "pose_start")
         if pose_end is not None:

@@ -1,11 +1,12 @@
 """Real-time missions: ``fp-emulator run MISSION.toml --realtime``.
 
-Part of the mission harness (with :mod:`emulator.missions`, the only modules that join
-``emulator`` and ``fp_flight``). Everything runs as it would on a test bench:
+Part of the mission harness (:mod:`emulator.harness`). Everything runs as it would on a
+test bench:
 
 - the fleet server of ``fp-emulator serve`` in a thread of this process, with the
-  mission's world, start poses, LiDAR and battery (the lockstep harness's settings),
-  on free ports: PX4 vehicle i sends MAVLink to udp 127.0.0.1:P+i, ArduPilot vehicle i
+  mission's world, start poses, sensor and battery (as the lockstep harness:
+  :func:`~emulator.harness.setup.setup_mission`), on free ports by the flavour's
+  convention: PX4 vehicle i sends MAVLink to udp 127.0.0.1:P+i, ArduPilot vehicle i
   listens on tcp 127.0.0.1:P+10 i; scans of vehicle i go to udp 127.0.0.1:S+i;
 - one ``fp-flight fly`` process per drone (``sys.executable -m fp_flight.cli fly``),
   connected with ``udpin://127.0.0.1:P+i`` (or ``tcp://127.0.0.1:P+10 i``) and
@@ -26,8 +27,6 @@ acceleration and FP latency read from the agents' logs).
 
 from __future__ import annotations
 
-import argparse
-import json
 import queue
 import random
 import signal
@@ -37,74 +36,36 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import tomli_w
 
+from emulator.autopilot.flavors import rules_for
 from emulator.autopilot.server import ServeOptions, Server
 from emulator.autopilot.vehicle import Vehicle
-from emulator.lidar_service import LidarService, StartPose, WorldSetup, mesh_bounds
-from emulator.missions import (
-    NS,
-    MissionSummary,
-    _battery_params,
-    _Progress,
-    build_world,
-    with_clear_starts,
-)
+from emulator.clock import NS_PER_S
+from emulator.harness.progress import Progress
+from emulator.harness.setup import setup_mission
+from emulator.harness.summary import MissionSummary, latency_stats, log_truth
+from emulator.lidar_service import LidarService, WorldSetup
 from emulator.observed_volume import ObservedVolume, team_coverage
-from emulator.sensors import LidarConfig
-from fp_flight.logging import LogReader, LogWriter, mission_message, run_metadata, topics, yaw_quat
-from fp_flight.mission import Mission, MissionError, load_mission
+from fp_flight.logging import LogReader, LogWriter, topics
+from fp_flight.mission import Mission
+from fp_flight.wiring import open_log
 
 AGENT_START_TIMEOUT_S = 90.0
 """Wall seconds the agents get to import and bind their ports."""
 LAND_TIMEOUT_S = 40.0
 """Wall seconds an agent gets after SIGTERM to land, disarm and exit before SIGKILL."""
-TRUTH_PERIOD_NS = NS
+TRUTH_PERIOD_NS = NS_PER_S
 LANDED_GRACE_S = 5
 """Seconds every vehicle may stand landed and disarmed, after flying, with its agent still
 running (an autopilot failsafe or a pilot ended the flight) before the run ends."""
 TRUTH_BACKLOG_S = 2.0
 """Sweeps queued for truth marking beyond this many seconds' worth are warned about."""
 PORT_RANGE = (20_000, 60_000)
-
-
-def world_setup(mission: Mission, scan_base_port: int) -> WorldSetup:
-    """The emulator side of a mission: world, starts, LiDAR (as the lockstep harness
-    sets them up), battery and collision radius; scans to 127.0.0.1:scan_base_port+i."""
-    s = mission.sensor
-    lidar = LidarConfig(points=s.points, rate=s.rate, range=s.range, min_range=s.min_range,
-                        fov_v=(s.fov_v_min, s.fov_v_max), fov_h=s.fov_h,
-                        mount_pitch_deg=s.mount_pitch, axis_range=s.axis_range, noise=s.noise,
-                        dropout=s.dropout, no_return=s.no_return, seed=mission.seed * 1000)
-    starts = [StartPose(p.x, p.y, p.z, p.yaw) for p in mission.team.start_poses()]
-    return WorldSetup(build_world(mission), starts, lidar, mission.team.drone_radius,
-                      _battery_params(mission), vehicle_seed=mission.seed * 100,
-                      scan_base_port=scan_base_port)
-
-
-def mission_world_setup(path: str, args: argparse.Namespace) -> WorldSetup:
-    """``fp-emulator serve --mission M.toml [--forest D | --world MESH]``: the mission's
-    world, starts and sensor. Sets ``args.vehicles`` and ``args.flavor`` from the team
-    (MissionError if ``--vehicles`` disagrees with it)."""
-    overrides: list[str] = []
-    if args.forest:
-        overrides += ["world.kind=forest", f"world.density={args.forest}"]
-    if args.world:
-        overrides += ["world.kind=mesh", f"world.mesh={json.dumps(str(args.world))}"]
-        if load_mission(path).world.bounds_min is None:  # explore the mesh's bounding box
-            lo, hi = mesh_bounds(args.world)
-            overrides += [f"world.bounds_min={list(lo)}", f"world.bounds_max={list(hi)}"]
-    mission = load_mission(path, overrides)
-    if args.vehicles is not None and args.vehicles != mission.team.count:
-        raise MissionError(f"--vehicles {args.vehicles}: {path} has team.count = "
-                           f"{mission.team.count}")
-    args.vehicles = mission.team.count
-    args.flavor = args.flavor or mission.team.flavor
-    return world_setup(mission, args.scan_base_port)
 
 
 @dataclass
@@ -279,14 +240,14 @@ class _Outcome:
 
 
 def _watch(mission: Mission, emu: _Emulator, agents: list[_Agent], log: LogWriter,
-           bar: _Progress) -> _Outcome:
+           bar: Progress) -> _Outcome:
     """Log the truth every second until the mission ends; why it ended."""
     out = _Outcome()
-    limit_ns = int(mission.success.time_limit * NS)
+    limit_ns = int(mission.success.time_limit * NS_PER_S)
     next_ns, flown, landed_s, lagging = TRUTH_PERIOD_NS, False, 0, False
     while True:
         while (now := emu.now_ns()) < next_ns:
-            time.sleep(min(0.05, (next_ns - now) / NS))
+            time.sleep(min(0.05, (next_ns - now) / NS_PER_S))
         next_ns += TRUTH_PERIOD_NS
         backlog = emu.truth.inbox.qsize()
         if backlog > TRUTH_BACKLOG_S * mission.sensor.rate * len(emu.vehicles) and not lagging:
@@ -294,8 +255,8 @@ def _watch(mission: Mission, emu: _Emulator, agents: list[_Agent], log: LogWrite
             log.text(now, "warning", "truth", f"truth coverage lags the sensors by {backlog} "
                      "sweeps (CPU-bound): the coverage logged is behind")
         out.coverage, per = emu.truth.coverage()
-        _log_truth(log, now, emu.vehicles, out.coverage, per)
-        out.now_s = now / NS
+        log_truth(log, now, dict(enumerate(emu.vehicles)), out.coverage, per)
+        out.now_s = now / NS_PER_S
         out.curve.append((out.now_s, out.coverage))
         bar.update(now, out.coverage)
         if out.coverage >= mission.success.coverage:
@@ -323,24 +284,22 @@ def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> Miss
     """Run ``mission`` in real time (module doc); writes ``<name>-truth.mcap``, the
     agents' logs and ``<name>.summary.json`` in ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    mission = with_clear_starts(mission, build_world(mission))
     n, flavor = mission.team.count, mission.team.flavor
-    px4 = flavor == "px4"
-    setup = world_setup(mission, _free_base(n, 1, socket.SOCK_DGRAM))
+    rules = rules_for(flavor)
+    ms = setup_mission(mission, _free_base(n, 1, socket.SOCK_DGRAM))
+    mission, setup = ms.mission, ms.emulator
     truth = _Truth([ObservedVolume(setup.world.ground_truth(mission.map.voxel),
                                    mission.sensor.range) for _ in range(n)])
-    mav_base = _free_base(n, 1 if px4 else 10, socket.SOCK_DGRAM if px4 else socket.SOCK_STREAM)
+    kind = socket.SOCK_DGRAM if rules.transport == "udp" else socket.SOCK_STREAM
+    mav_base = _free_base(n, rules.port_stride, kind)
     mission_file = out_dir / f"{mission.name}.mission.toml"
     _write_mission(mission, mission_file)
-    agents = [_spawn(mission, i,
-                     f"udpin://127.0.0.1:{mav_base + i}" if px4
-                     else f"tcp://127.0.0.1:{mav_base + 10 * i}",
+    agents = [_spawn(mission, i, rules.client_url("127.0.0.1", mav_base + rules.port_stride * i),
                      f"udp://127.0.0.1:{setup.scan_port(i)}", mission_file, out_dir)
               for i in range(n)]
     log_path = out_dir / f"{mission.name}-truth.mcap"
-    log = LogWriter(log_path, metadata=run_metadata(
-        mission, _text(mission), mode="realtime", agents=" ".join(a.log.name for a in agents)))
-    log.message(topics.MISSION, 0, mission_message(mission))
+    log = open_log(log_path, mission, "realtime", _text(mission),
+                   agents=" ".join(a.log.name for a in agents))
     emu: _Emulator | None = None
     outcome = _Outcome()
     wall0 = wall1 = time.perf_counter()
@@ -349,7 +308,7 @@ def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> Miss
         _await_agents(agents, setup)
         emu = _Emulator(setup, flavor, mav_base, mission.seed, truth)
         emu.start()
-        bar, wall0 = _Progress(mission, progress), time.perf_counter()
+        bar, wall0 = Progress(mission, progress), time.perf_counter()
         try:
             outcome = _watch(mission, emu, agents, log, bar)
         finally:
@@ -358,8 +317,8 @@ def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> Miss
     except RuntimeError as err:  # an agent did not start
         outcome.reason = str(err)
     finally:
-        _stop_agents(agents, None if emu is None else lambda: _log_truth(
-            log, emu.now_ns(), emu.vehicles, *truth.coverage()))
+        _stop_agents(agents, None if emu is None else lambda: log_truth(
+            log, emu.now_ns(), dict(enumerate(emu.vehicles)), *truth.coverage()))
         if emu is not None:
             crashed = emu.crashed()
             emu.close()
@@ -373,7 +332,7 @@ def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> Miss
         coverage_curve=outcome.curve,
         path_length_m=emu.path.metres if emu is not None else [0.0] * n,
         collisions=crashed, log=str(log_path), **_from_agent_logs(agents))
-    (out_dir / f"{mission.name}.summary.json").write_text(json.dumps(asdict(summary), indent=2))
+    summary.write(out_dir)
     return summary
 
 
@@ -401,14 +360,6 @@ def _await_agents(agents: list[_Agent], setup: WorldSetup) -> None:
         time.sleep(0.1)
 
 
-def _log_truth(log: LogWriter, now: int, vehicles: list[Vehicle], team: float,
-               per: list[float]) -> None:
-    for i, v in enumerate(vehicles):
-        t = v.truth
-        log.pose(topics.truth_pose(i), now, t.position_enu, yaw_quat(np.radians(t.yaw_deg)))
-    log.message(topics.TRUTH_COVERAGE, now, {"team": team, "per_drone": per})
-
-
 def _from_agent_logs(agents: list[_Agent]) -> dict:
     """Max commanded speed and acceleration, FP latency median/p95, from the agents' logs
     (setpoints and FP steps; a missing or damaged log contributes what it holds)."""
@@ -426,12 +377,10 @@ def _from_agent_logs(agents: list[_Agent]) -> dict:
             v = np.asarray(msg["velocity"], dtype=float)
             vmax = max(vmax, float(np.linalg.norm(v)))
             if prev is not None and m.log_time_ns > prev[0]:
-                dt = (m.log_time_ns - prev[0]) / NS
+                dt = (m.log_time_ns - prev[0]) / NS_PER_S
                 amax = max(amax, float(np.linalg.norm(v - prev[1])) / dt)
             prev = (m.log_time_ns, v)
-    return {"max_speed_cmd": vmax, "max_accel_cmd": amax,
-            "fp_latency_ms_median": float(np.median(lat)) if lat else None,
-            "fp_latency_ms_p95": float(np.percentile(lat, 95)) if lat else None}
+    return {"max_speed_cmd": vmax, "max_accel_cmd": amax, **latency_stats(lat)}
 
 
-__all__ = ["mission_world_setup", "run_realtime", "world_setup"]
+__all__ = ["run_realtime"]
