@@ -90,12 +90,9 @@ class Lockstep:
         self.truth = self.world.ground_truth(mission.map.voxel)
         self.clock = SimClock()
         self.log = open_log(self.log_path, mission, "lockstep", mission_text)
-        n = mission.team.count
-        self.drones = [Drone(setup, i, Vehicle(config, self.clock), sensor, self.clock,
-                             self.log)
-                       for i, (config, sensor) in enumerate(zip(
-                           setup.vehicle_configs(EPOCH_UNIX_S), setup.emulator.sensors(n),
-                           strict=True))]
+        sensors = setup.emulator.sensors(mission.team.count)
+        self.drones = [Drone(setup, i, Vehicle(c, self.clock), sensors[i], self.clock, self.log)
+                       for i, c in enumerate(setup.vehicle_configs(EPOCH_UNIX_S))]
         self.relay = self._radio() if len(self.drones) > 1 else None
         self.dt_ns = int(NS_PER_S / mission.limits.setpoint_rate)
         self.scan_ns = int(NS_PER_S / mission.sensor.rate)

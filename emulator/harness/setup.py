@@ -41,6 +41,7 @@ class MissionSetup:
 
     @property
     def world(self) -> World:
+        """The emulator's world (obstacles, collision checks, ground truth)."""
         return self.emulator.world
 
     def vehicle_configs(self, epoch_unix_s: float | None = None) -> list[VehicleConfig]:
