@@ -71,7 +71,7 @@ class Flight:
         if b == "rtl":
             self.rtl_phase = "climb"
 
-    def armed(self) -> None:
+    def on_arm(self) -> None:
         """The vehicle was just armed: hold where it stands (or start the mode's takeoff)."""
         v = self.v
         self.hold_at(v.state.pos, v.state.yaw)

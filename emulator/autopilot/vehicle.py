@@ -260,7 +260,7 @@ class Vehicle:
         now = self.clock.now_ns()
         self._armed_since_ns = now
         self.failsafes.landed_since_ns = now
-        self.flight.armed()
+        self.flight.on_arm()
         self.event("arm", "armed")
 
     def disarm(self, cause: str) -> None:
