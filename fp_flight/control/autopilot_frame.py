@@ -107,4 +107,5 @@ class AutopilotFrame:
     def to_autopilot(self, sp: Setpoint) -> Setpoint:
         """A map-frame setpoint in the autopilot's frame (position shifted by the offset;
         velocity and yaw unchanged: the offset is a translation)."""
-        return Setpoint(sp.t_ns, sp.position + self.offset(sp.t_ns), sp.velocity, sp.yaw_deg)
+        return Setpoint(t_ns=sp.t_ns, position=sp.position + self.offset(sp.t_ns),
+                        velocity=sp.velocity, yaw_deg=sp.yaw_deg)

@@ -80,12 +80,14 @@ class AutopilotOdometry:
         if len(clean.beyond):
             world = np.vstack([world, clean.beyond @ mid[:3, :3].T + mid[:3, 3]])
         self.n_registered += 1
-        return OdometryResult(mid, True, None, len(clean), _ms(t0), stamp, world, counts)
+        return OdometryResult(pose_world=mid, ok=True, reason=None, n_points=len(clean),
+                              ms=_ms(t0), stamp_ns=stamp, points_world=world, counts=counts)
 
     def _reject(self, stamp: int, reason: str, counts, t0: float) -> OdometryResult:
         self.n_rejected += 1
-        return OdometryResult(np.full((4, 4), np.nan), False, reason, 0, _ms(t0), stamp,
-                              np.zeros((0, 3)), counts)
+        return OdometryResult(pose_world=np.full((4, 4), np.nan), ok=False, reason=reason,
+                              n_points=0, ms=_ms(t0), stamp_ns=stamp,
+                              points_world=np.zeros((0, 3)), counts=counts)
 
 
 def _ms(t0: float) -> float:

@@ -220,15 +220,15 @@ class LidarOdometry:
         mapped = np.vstack([frame, clean.beyond]) if len(clean.beyond) else frame
         points_world = mapped @ pose_world[:3, :3].T + pose_world[:3, 3]
         return OdometryResult(
-            pose_world,
-            True,
-            note,
-            int(source.shape[0]),
-            _ms(t0),
-            stamp,
-            points_world,
-            counts,
-            icp_ms,
+            pose_world=pose_world,
+            ok=True,
+            reason=note,
+            n_points=int(source.shape[0]),
+            ms=_ms(t0),
+            stamp_ns=stamp,
+            points_world=points_world,
+            counts=counts,
+            icp_ms=icp_ms,
         )
 
     def _thin_horizontal(
@@ -303,14 +303,14 @@ class LidarOdometry:
             self._last_stamp_ns = stamp
         self.n_rejected += 1
         return OdometryResult(
-            self.T_world_start @ kiss.last_pose,
-            False,
-            reason,
-            0,
-            _ms(t0),
-            stamp,
-            np.zeros((0, 3)),
-            counts,
+            pose_world=self.T_world_start @ kiss.last_pose,
+            ok=False,
+            reason=reason,
+            n_points=0,
+            ms=_ms(t0),
+            stamp_ns=stamp,
+            points_world=np.zeros((0, 3)),
+            counts=counts,
         )
 
 

@@ -25,7 +25,8 @@ def make_planner(planner: PlannerConfig, limits: LimitsConfig, seed: int = 0) ->
     ``seed`` seeds FroShe's K-means (give mission.seed + drone id). ``limits`` sets FAME's
     collector radius to ~6 s of flight at ``v_max`` (6 m at the paper's 1 m/s).
     """
-    greedy = GreedyWeights(planner.lambda_fp, planner.lambda_m, planner.lambda_d)
+    greedy = GreedyWeights(lambda_fp=planner.lambda_fp, lambda_m=planner.lambda_m,
+                           lambda_d=planner.lambda_d)
     if planner.kind == "greedy":
         return GreedyPlanner(planner.fp, greedy)
     if planner.kind == "froshe":

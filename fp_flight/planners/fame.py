@@ -135,7 +135,8 @@ class FamePlanner:
                 nearest = np.minimum(nearest, np.linalg.norm(xi - p.position, axis=1))
             attract = w.kappa_a * np.clip((own - nearest) / w.area_scale, 0, 1)
         j_c = attract + w.kappa_r * rep
-        return FameCosts(w.w_d * j_d + w.w_v * j_v + w.w_l * j_l + j_c, role, d_max)
+        return FameCosts(total=w.w_d * j_d + w.w_v * j_v + w.w_l * j_l + j_c, role=role,
+                         d_max=d_max)
 
     def choose(self, ctx: PlanningContext) -> Choice | None:
         """First stop of the ATSP over the ``top`` cheapest candidates, or None."""
@@ -160,9 +161,9 @@ class FamePlanner:
         best = order[0]
         reason = (f"fame{'+fp' if self.fp else ''} {costs.role}: J {total[cand == best][0]:.3f}"
                   f", {len(order)} stops")
-        return Choice(best, ctx.viewpoints_positions[best].copy(),
-                      float(ctx.viewpoint_yaws[best]), scores, reason, costs.role,
-                      tuple(order))
+        return Choice(index=best, target=ctx.viewpoints_positions[best].copy(),
+                      yaw=float(ctx.viewpoint_yaws[best]), scores=scores, reason=reason,
+                      role=costs.role, order=tuple(order))
 
     def tsp_costs(self, ctx: PlanningContext, idx: np.ndarray, first: np.ndarray,
                   d_max: float) -> np.ndarray:

@@ -104,5 +104,6 @@ class FroShePlanner:
                             int(cand[rep[best_b]]), self.weights.switch_margin, self.same_radius)
         reason = (f"froshe{'+fp' if self.fp else ''}: batch {int(labels[cand == best][0])}/{k}"
                   f" score {scores[best]:.3f}")
-        return Choice(best, ctx.viewpoints_positions[best].copy(),
-                      float(ctx.viewpoint_yaws[best]), scores, reason, order=(best,))
+        return Choice(index=best, target=ctx.viewpoints_positions[best].copy(),
+                      yaw=float(ctx.viewpoint_yaws[best]), scores=scores, reason=reason,
+                      order=(best,))

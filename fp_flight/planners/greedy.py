@@ -111,6 +111,7 @@ class GreedyPlanner:
                              self.weights, self.same_radius)
         if best is None:
             return None
-        return Choice(best, ctx.viewpoints_positions[best].copy(), float(ctx.viewpoint_yaws[best]),
-                      scores, f"greedy{'+fp' if self.fp else ''} score {scores[best]:.3f}",
+        return Choice(index=best, target=ctx.viewpoints_positions[best].copy(),
+                      yaw=float(ctx.viewpoint_yaws[best]), scores=scores,
+                      reason=f"greedy{'+fp' if self.fp else ''} score {scores[best]:.3f}",
                       order=(best,))
