@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,71 +32,37 @@ from fp_flight.clock import NS_PER_S, Clock
 from fp_flight.comms import PeerKind, TeamComms, agent_status
 from fp_flight.control.autopilot_frame import AutopilotFrame
 from fp_flight.control.limiter import Geofence, SetpointLimiter
-from fp_flight.control.paths import (
-    DenseCrop,
-    crop_of,
-    path_blocked,
-    path_on_field,
-    remaining_path,
-)
+from fp_flight.control.paths import DenseCrop, crop_of, path_blocked, remaining_path
 from fp_flight.control.safe_moves import braking_run_first, safe_separation
 from fp_flight.control.setpoint import Setpoint
 from fp_flight.control.trajectory import Trajectory
-from fp_flight.fp import (
-    FrontierPrioritizer,
-    Priorities,
-    SensorModel,
-    Viewpoints,
-    ViewpointSet,
-    generate_viewpoints,
-    information_gain,
-    merge_viewpoints,
-)
+from fp_flight.fp import ViewpointSet
 from fp_flight.geometry import body_pose_from_sensor, mount_transform, pose_matrix, yaw_of
 from fp_flight.mission import Mission
 from fp_flight.perception import FrontierTracker, LidarOdometry, OdometryConfig, VoxelMap
 from fp_flight.perception.autopilot_odometry import AutopilotOdometry, pose_history
 from fp_flight.perception.scan import Scan
 from fp_flight.perception.scan_source import ScanSource
-from fp_flight.planners import (
-    PeerInfo,
-    PlanningContext,
-    make_planner,
-    near_any,
-    separation_velocity,
+from fp_flight.planners import separation_velocity
+from fp_flight.planning_round import (
+    Plan,
+    PlanningRound,
+    Snapshot,
+    peer_viewpoints_of,
+    peers_of,
 )
 from fp_flight.pose_history import PoseHistory
 from fp_flight.vehicle import Phase, VehicleLink
 
-__all__ = ["Agent", "AgentStatus", "Plan"]
+__all__ = ["Agent", "AgentStatus"]
 
 NO_TARGET_DONE_S = 5.0
 """A drone with no reachable viewpoint for this long (s) has finished exploring."""
-VISITED_RADIUS = 1.0
-"""Viewpoints within this distance (m) of a target already reached are not chosen again:
-what is still unknown there cannot be seen from there."""
 REACHED_TOLERANCE = 0.4
 """A target counts as reached within this distance (m)."""
 SAME_TARGET_RADIUS = 0.3
 """A new plan's target this close (m) to the one being flown is the same target."""
-PEER_TARGET_RADIUS = 2.0
-"""Viewpoints within this distance (m) of a live peer's target are left to that peer."""
 COMMS_LOG_PERIOD_NS = NS_PER_S
-
-
-def _targets_of(peers: list[PeerInfo], position: np.ndarray, drone_id: int) -> np.ndarray:
-    """(K, 3) the current targets of the live peers that have the better claim on them: a
-    peer closer to its target than this drone (at ``position``), or as close with a lower
-    id. Leaving every peer's target to the peer made two drones that picked the same
-    target both drop it, then both pick the same next one, round after round."""
-    t = [p.target for p in peers if p.alive and p.target is not None
-         and _claim(p.position, p.target, p.id) < _claim(position, p.target, drone_id)]
-    return np.asarray(t, float).reshape(-1, 3)
-
-
-def _claim(position: np.ndarray, target: np.ndarray, drone_id: int) -> tuple[float, int]:
-    """Who has the better claim on a target: the nearer drone (to 0.1 m), then the lower id."""
-    return round(float(np.linalg.norm(np.subtract(target, position))) / 0.1), drone_id
 
 
 @dataclass
@@ -120,39 +85,6 @@ class AgentStatus:
     max_speed_cmd: float = 0.0
     max_accel_cmd: float = 0.0
     path_length: float = 0.0
-
-
-@dataclass
-class _Snapshot:
-    """What planning reads, taken in the control tick (the map is not shared across threads)."""
-
-    stamp_ns: int
-    position: np.ndarray
-    frontiers: np.ndarray
-    directions: np.ndarray
-    crop: DenseCrop
-    velocity: np.ndarray
-    peers: list[PeerInfo]
-    peer_viewpoints: list[ViewpointSet]
-
-
-@dataclass
-class Plan:
-    """The outcome of one planning round (world frame)."""
-
-    stamp_ns: int
-    position: np.ndarray
-    frontiers: np.ndarray
-    viewpoints: Viewpoints | None
-    gains: np.ndarray
-    distances: np.ndarray
-    scores: np.ndarray
-    priorities: Priorities | None
-    best: int | None
-    target: np.ndarray | None
-    target_yaw_deg: float
-    path: np.ndarray | None
-    latency_ms: float
 
 
 class Agent:
@@ -203,12 +135,7 @@ class Agent:
             self.odometry = LidarOdometry(
                 odometry,
                 pose_matrix(self.start_position, math.radians(start.yaw)) @ self.T_body_sensor)
-        self.sensor_model = SensorModel.from_mission(mission.sensor)
-        p = mission.planner
-        self.prioritizer = FrontierPrioritizer(
-            clustering=p.clustering, max_components=p.max_components, seed=mission.seed + drone_id
-        )
-        self.planner = make_planner(p, mission.limits, seed=mission.seed + drone_id)
+        self.planning = PlanningRound(mission, drone_id, self.clearance, self.flight_band)
         self.autopilot_frame = AutopilotFrame()  # odometry drift off the autopilot's frame
         self.limiter = SetpointLimiter(
             mission.limits, Geofence.from_bounds(lo, hi, mission.limits.geofence_margin)
@@ -274,7 +201,7 @@ class Agent:
             self._control(now)
         self.status.phase = self.link.phase.value
         if self.log is not None:
-            self.log.tick(now, self)
+            self.log.vehicle_state(now, self.link.state)
 
     def _think(self, now: int, ready: bool) -> bool:
         """Scans -> odometry -> map, peers' messages, and a plan when one is due; the map
@@ -285,12 +212,13 @@ class Agent:
         if self.comms is not None:
             self._exchange(now)
         if self.log is not None:
-            self.log.map_maybe(now, self)
+            self.log.map_maybe(now, self.map, self.status.n_frontiers)
         if not ready or now < self._next_plan_ns:
             return bool(scans)
         self._next_plan_ns = now + int(self.mission.planner.replan_period * NS_PER_S)
         snap = self._snapshot(now)
-        self._adopt(self._compute_plan(snap))
+        current = self._plan.target if self._plan is not None else None
+        self._adopt(self.planning.run(snap, self.visited, current))
         self._crop = snap.crop  # replaced whole, never mutated: the control loop reads it
         return True
 
@@ -356,76 +284,22 @@ class Agent:
             if m.kind in (PeerKind.LOST, PeerKind.BACK, PeerKind.JOINED) and self.log:
                 self.log.event(now, "info", f"peer uav{m.sender}: {m.kind.name.lower()}")
         self._peer_positions = np.array(
-            [p.position for p in self._peers() if p.alive], dtype=float).reshape(-1, 3)
+            [p.position for p in peers_of(comms) if p.alive], dtype=float).reshape(-1, 3)
         if self.log is not None and now >= self._next_comms_log:
             self._next_comms_log = now + COMMS_LOG_PERIOD_NS
             self.log.comms(now, comms.log_records())
 
-    def _peer_viewpoints(self) -> list[ViewpointSet]:
-        if self.comms is None:
-            return []
-        return [p.viewpoints for p in self.comms.peers.values()
-                if p.alive and p.viewpoints is not None and len(p.viewpoints)]
-
-    def _peers(self) -> list[PeerInfo]:
-        if self.comms is None:
-            return []
-        return [PeerInfo(p.id, p.status.position, p.status.velocity,
-                         p.target.position if p.target is not None else None, p.alive)
-                for p in self.comms.peers.values() if p.status is not None]
-
     # --------------------------------------------------------------- planning
-    def _snapshot(self, now: int) -> _Snapshot:
+    def _snapshot(self, now: int) -> Snapshot:
         frontiers, directions = self.frontiers.update()
         position = self.position
         lo, hi = self.bounds
         margin = self.clearance + 2 * self.map.voxel
         lo, hi = np.minimum(lo, position - margin), np.maximum(hi, position + margin)
-        return _Snapshot(now, position, frontiers.copy(), directions.copy(),
-                         crop_of(self.map, lo, hi),
-                         np.asarray(self.link.state.velocity, dtype=float).copy(),
-                         self._peers(), self._peer_viewpoints())
-
-    def _compute_plan(self, snap: _Snapshot) -> Plan:
-        t0 = time.perf_counter()
-        mp, lim = self.mission.planner, self.mission.limits
-        vps = generate_viewpoints(snap.crop, snap.frontiers, snap.directions, self.clearance,
-                                  self.flight_band)
-        if snap.peer_viewpoints:  # the merged pool xi^M: own viewpoints first, then peers'
-            own = ViewpointSet(vps.positions, vps.yaws, np.zeros(len(vps.positions)),
-                               np.full(len(vps.positions), self.id))
-            pool = merge_viewpoints([own, *snap.peer_viewpoints], mp.merge_radius).viewpoints
-            vps = Viewpoints(pool.positions, pool.yaws, np.full(len(pool), -1))
-        n = len(vps.positions)
-        empty = np.zeros(0)
-        if n == 0:
-            return Plan(snap.stamp_ns, snap.position, snap.frontiers, vps, empty, empty, empty,
-                        None, None, None, 0.0, None, (time.perf_counter() - t0) * 1e3)
-        g = information_gain(snap.crop, snap.position, vps, self.sensor_model, self.clearance,
-                             allow_unknown=lim.fly_unknown)
-        priorities = None
-        if mp.fp:
-            priorities = self.prioritizer.prioritize(vps.positions, g.gains, snap.position)
-        excluded = (near_any(vps.positions, self.visited, VISITED_RADIUS)
-                    | near_any(vps.positions, _targets_of(snap.peers, snap.position, self.id),
-                               PEER_TARGET_RADIUS))
-        current = self._plan.target if self._plan is not None else None
-        choice = self.planner.choose(PlanningContext(
-            self.id, snap.position, snap.velocity, vps.positions, vps.yaws, g.gains,
-            g.distances, priorities, snap.peers, current, excluded))
-        scores = choice.scores if choice is not None else np.full(n, -np.inf)
-        best = target = path = None
-        yaw = 0.0
-        if choice is not None:
-            best, target, yaw = choice.index, choice.target, math.degrees(choice.yaw)
-            path = path_on_field(g.field, snap.crop, snap.position, target, self.clearance,
-                                 allow_unknown=lim.fly_unknown)
-            if path is not None:  # the search may dip out of the flight band: stay in it
-                z_lo, z_hi = lim.altitude
-                path[1:, 2] = np.clip(path[1:, 2], z_lo, z_hi)
-        return Plan(snap.stamp_ns, snap.position, snap.frontiers, vps, g.gains, g.distances,
-                    scores, priorities, best, target, yaw, path,
-                    (time.perf_counter() - t0) * 1e3)
+        return Snapshot(stamp_ns=now, position=position, frontiers=frontiers.copy(),
+                        directions=directions.copy(), crop=crop_of(self.map, lo, hi),
+                        velocity=np.asarray(self.link.state.velocity, dtype=float).copy(),
+                        peers=peers_of(self.comms), peer_viewpoints=peer_viewpoints_of(self.comms))
 
     def _adopt(self, plan: Plan) -> None:
         self._plan = plan
@@ -442,8 +316,9 @@ class Agent:
         if self.comms is not None and plan.viewpoints is not None:
             self.comms.send_target(plan.target, plan.target_yaw_deg)
             v = plan.viewpoints
-            self.comms.send_viewpoints(ViewpointSet(v.positions, v.yaws, plan.gains,
-                                                    np.full(len(v.positions), self.id)))
+            self.comms.send_viewpoints(ViewpointSet(positions=v.positions, yaws=v.yaws,
+                                                    gains=plan.gains,
+                                                    source=np.full(len(v.positions), self.id)))
         if plan.target is None or plan.path is None:
             self._trajectory = None
             if self._no_target_since is None:
@@ -498,7 +373,8 @@ class Agent:
         if self._trajectory is not None:
             sp = self._trajectory.sample(now)
         else:
-            sp = Setpoint(now, self.position, np.zeros(3), self.status.yaw_deg)
+            sp = Setpoint(t_ns=now, position=self.position, velocity=np.zeros(3),
+                          yaw_deg=self.status.yaw_deg)
         near = self._peer_positions  # replaced whole by the exchange, never mutated
         if len(near):  # keep limits.min_separation from peers: push the setpoint away
             dv = separation_velocity(self.position, sp.velocity, near,

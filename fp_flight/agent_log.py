@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from fp_flight.clock import Clock
+from fp_flight.clock import NS_PER_S, Clock
 from fp_flight.geometry import body_pose_from_sensor
 from fp_flight.logging import LogWriter, messages, scene, topics, yaw_quat
 from fp_flight.mission import Mission
@@ -24,12 +24,11 @@ from fp_flight.perception import OCCUPIED, UNKNOWN
 from fp_flight.perception.scan import Scan
 
 if TYPE_CHECKING:
-    from fp_flight.agent import Agent, Plan
     from fp_flight.control.limiter import LimitedSetpoint
-    from fp_flight.perception import OdometryResult
-    from fp_flight.vehicle import LinkEvent
+    from fp_flight.perception import OdometryResult, VoxelMap
+    from fp_flight.planning_round import Plan
+    from fp_flight.vehicle import LinkEvent, VehicleState
 
-NS = 1_000_000_000
 RESPONSIBILITY_EVERY = 5
 MAX_SCENE_POINTS = 500
 SCENE_EVERY = 2
@@ -58,18 +57,18 @@ class AgentLog:
         return topics.uav(self.i, leaf)
 
     # ----------------------------------------------------------------- ticks
-    def tick(self, now: int, agent: Agent) -> None:
-        """The vehicle's state, every control tick."""
-        st = agent.link.state
+    def vehicle_state(self, now: int, st: VehicleState) -> None:
+        """The vehicle's state (world ENU, as the link reports it), every control tick."""
         self.w.message(self.topic("state"), now, messages.state(
             st.position, st.velocity, math.radians(st.yaw_deg), st.mode, st.armed, st.landed,
             st.in_control))
 
-    def map_maybe(self, now: int, agent: Agent) -> None:
-        """A map snapshot when one is due (from the thread that owns the map)."""
+    def map_maybe(self, now: int, voxel_map: VoxelMap, n_frontiers: int) -> None:
+        """A snapshot of ``voxel_map`` when one is due (from the thread that owns the map);
+        ``n_frontiers`` goes into the map stats."""
         if now >= self._next_map_ns:
-            self._next_map_ns = now + int(self.cfg.map_period * NS)
-            self.map_snapshot(now, agent)
+            self._next_map_ns = now + int(self.cfg.map_period * NS_PER_S)
+            self.map_snapshot(now, voxel_map, n_frontiers)
 
     def setpoint(self, sp: LimitedSetpoint) -> None:
         self.w.message(self.topic("setpoint"), sp.t_ns, messages.setpoint(
@@ -92,16 +91,16 @@ class AgentLog:
             self.w.point_cloud(self.topic("scan"), t, topics.lidar_frame(self.i), scan.points,
                                channels={"t": scan.times})
 
-    def map_snapshot(self, now: int, agent: Agent) -> None:
+    def map_snapshot(self, now: int, voxel_map: VoxelMap, n_frontiers: int) -> None:
         """Map stats and the voxel grid of the mission bounds, from one dense crop (the
         counts of known and occupied voxels are those of ``known_centers`` /
         ``occupied_centers`` over the same bounds)."""
-        m = agent.map
+        m = voxel_map
         origin, states = m.dense(self.lo, self.hi)
         n_known = int(np.count_nonzero(states != UNKNOWN))
         n_occ = int(np.count_nonzero(states == OCCUPIED))
         self.w.message(self.topic("map_stats"), now, messages.map_stats(
-            n_known, n_known - n_occ, n_occ, agent.status.n_frontiers,
+            n_known, n_known - n_occ, n_occ, n_frontiers,
             min(1.0, n_known / max(self.volume_voxels, 1.0))))
         # VoxelGrid cells: 0 unknown, 1 free, 2 occupied (the map's own state codes),
         # indexed [z, y, x]

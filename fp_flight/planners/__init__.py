@@ -2,16 +2,24 @@
 
     from fp_flight.planners import PlanningContext, PeerInfo, make_planner
     planner = make_planner(mission.planner, mission.limits, seed=mission.seed + drone_id)
-    choice = planner.choose(PlanningContext(drone_id, position, velocity, vp_positions,
-                                            vp_yaws, gains, distances, priorities, peers,
-                                            current_target, excluded))
+    choice = planner.choose(PlanningContext(
+        drone_id=drone_id, position=position, velocity=velocity,
+        viewpoints_positions=vp_positions, viewpoint_yaws=vp_yaws, gains=gains,
+        distances=distances, priorities=priorities, peers=peers,
+        current_target=current_target, excluded=excluded))
     if choice is not None: fly to choice.target, yaw choice.yaw (rad)
 
 ``separation_velocity`` is the inter-drone safety correction for velocity setpoints.
 """
 
 from fp_flight.planners.atsp import solve_open_atsp
-from fp_flight.planners.context import Choice, PeerInfo, PlanningContext, near_any
+from fp_flight.planners.context import (
+    Choice,
+    PeerInfo,
+    PlanningContext,
+    near_any,
+    targets_left_to_peers,
+)
 from fp_flight.planners.factory import Planner, make_planner
 from fp_flight.planners.fame import FamePlanner, FameWeights
 from fp_flight.planners.froshe import FroShePlanner
@@ -34,4 +42,5 @@ __all__ = [
     "near_any",
     "separation_velocity",
     "solve_open_atsp",
+    "targets_left_to_peers",
 ]

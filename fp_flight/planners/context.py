@@ -83,8 +83,10 @@ class PlanningContext:
             cur = cur if np.isfinite(cur).all() else None
         peers = [p for p in self.peers if p.id != self.drone_id
                  and np.isfinite(np.asarray(p.position, dtype=float)).all()]
-        return PlanningContext(self.drone_id, own, vel, np.nan_to_num(pos), yaws, gains, dist,
-                               self.priorities, peers, cur, excl)
+        return PlanningContext(drone_id=self.drone_id, position=own, velocity=vel,
+                               viewpoints_positions=np.nan_to_num(pos), viewpoint_yaws=yaws,
+                               gains=gains, distances=dist, priorities=self.priorities,
+                               peers=peers, current_target=cur, excluded=excl)
 
     def candidates(self) -> np.ndarray:
         """(N,) bool: reachable, not excluded and with positive gain (call on ``checked()``)."""
@@ -139,3 +141,19 @@ def near_any(positions: np.ndarray, points: np.ndarray, radius: float) -> np.nda
     if len(pos) == 0 or len(pts) == 0:
         return np.zeros(len(pos), bool)
     return np.linalg.norm(pos[:, None, :] - pts[None], axis=2).min(axis=1) < radius
+
+
+def targets_left_to_peers(peers: list[PeerInfo], position: np.ndarray,
+                          drone_id: int) -> np.ndarray:
+    """(K, 3) the current targets of the live peers that have the better claim on them: a
+    peer closer to its target than drone ``drone_id`` (at ``position``, m), or as close with
+    a lower id. Leaving every peer's target to the peer made two drones that picked the same
+    target both drop it, then both pick the same next one, round after round."""
+    t = [p.target for p in peers if p.alive and p.target is not None
+         and _claim(p.position, p.target, p.id) < _claim(position, p.target, drone_id)]
+    return np.asarray(t, float).reshape(-1, 3)
+
+
+def _claim(position: np.ndarray, target: np.ndarray, drone_id: int) -> tuple[float, int]:
+    """Who has the better claim on a target: the nearer drone (to 0.1 m), then the lower id."""
+    return round(float(np.linalg.norm(np.subtract(target, position))) / 0.1), drone_id

@@ -33,8 +33,7 @@ def test_map_snapshot_counts_and_grid_match_the_map():
     m.integrate(o, o + d * rng.uniform(1, 12, (4000, 1)), 8.0)  # part of it out of bounds
     rec = Recorder()
     log = AgentLog(rec, 0, mission, SimpleNamespace(now_ns=lambda: 0), np.eye(4))
-    agent = SimpleNamespace(map=m, status=SimpleNamespace(n_frontiers=7))
-    log.map_snapshot(5, agent)
+    log.map_snapshot(5, m, n_frontiers=7)
     stats = rec.messages["/uav0/map_stats"]
     known, occ = len(m.known_centers(lo, hi)), len(m.occupied_centers(lo, hi))
     assert known > 1000 and occ > 0
