@@ -3,12 +3,11 @@ separation pushes that never carry a setpoint into an obstacle."""
 
 import numpy as np
 
-from fp_flight.agent import _targets_of
 from fp_flight.control.paths import DenseCrop, path_blocked
 from fp_flight.control.safe_moves import braking_run_first, safe_separation, window
 from fp_flight.control.setpoint import Setpoint
 from fp_flight.perception import FREE, OCCUPIED
-from fp_flight.planners import PeerInfo
+from fp_flight.planners import PeerInfo, targets_left_to_peers
 
 V = 0.2
 TIGHT = 0.25 + V
@@ -76,13 +75,13 @@ def test_a_shared_target_is_left_to_the_drone_with_the_better_claim():
     target = np.array([5.0, 5.0, 1.0])
     a, b = np.array([2.0, 5.0, 1.0]), np.array([9.0, 5.0, 1.0])  # a is nearer
     # each sees the other's target: only the farther one leaves it
-    assert len(_targets_of([PeerInfo(1, b, target=target)], a, 0)) == 0
-    assert len(_targets_of([PeerInfo(0, a, target=target)], b, 1)) == 1
+    assert len(targets_left_to_peers([PeerInfo(1, b, target=target)], a, 0)) == 0
+    assert len(targets_left_to_peers([PeerInfo(0, a, target=target)], b, 1)) == 1
     # equally near: the lower id keeps it
     c = np.array([8.0, 5.0, 1.0])
-    assert len(_targets_of([PeerInfo(1, c, target=target)], a, 0)) == 0
-    assert len(_targets_of([PeerInfo(0, a, target=target)], c, 1)) == 1
-    assert len(_targets_of([PeerInfo(2, b, target=target, alive=False)], c, 1)) == 0
+    assert len(targets_left_to_peers([PeerInfo(1, c, target=target)], a, 0)) == 0
+    assert len(targets_left_to_peers([PeerInfo(0, a, target=target)], c, 1)) == 1
+    assert len(targets_left_to_peers([PeerInfo(2, b, target=target, alive=False)], c, 1)) == 0
 
 
 def test_a_push_is_checked_along_the_drones_own_run_when_the_setpoint_ran_ahead():
