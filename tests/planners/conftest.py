@@ -32,10 +32,12 @@ def context(positions, gains=None, *, position=(0.0, 0.0, 1.2), velocity=(0.0, 0
     d = (np.linalg.norm(pos - own, axis=1) if distances is None
          else np.asarray(distances, float))
     j = (g / max(g.sum(), 1e-9)) / max(n, 1) if joint is None else np.asarray(joint, float)
-    return PlanningContext(drone_id, own, np.asarray(velocity, float), pos, np.zeros(n), g, d,
-                           priorities_of(j, pos), peers or [],
-                           None if current is None else np.asarray(current, float),
-                           None if excluded is None else np.asarray(excluded, bool))
+    return PlanningContext(
+        drone_id=drone_id, position=own, velocity=np.asarray(velocity, float),
+        viewpoints_positions=pos, viewpoint_yaws=np.zeros(n), gains=g, distances=d,
+        priorities=priorities_of(j, pos), peers=peers or [],
+        current_target=None if current is None else np.asarray(current, float),
+        excluded=None if excluded is None else np.asarray(excluded, bool))
 
 
 def row(x0: float, y0: float, n: int = 4, dx: float = 0.0, dy: float = 1.0,

@@ -86,8 +86,10 @@ def test_nan_inputs_are_dropped_not_fatal(kind, fp, ctx):
 @pytest.mark.parametrize(("kind", "fp"), KINDS)
 def test_shape_mismatch_is_a_clear_error(kind, fp, ctx):
     good = ctx([[1.0, 0, 1.2], [2.0, 0, 1.2]])
-    bad = PlanningContext(0, good.position, good.velocity, good.viewpoints_positions,
-                          good.viewpoint_yaws, np.ones(3), good.distances, good.priorities)
+    bad = PlanningContext(drone_id=0, position=good.position, velocity=good.velocity,
+                          viewpoints_positions=good.viewpoints_positions,
+                          viewpoint_yaws=good.viewpoint_yaws, gains=np.ones(3),
+                          distances=good.distances, priorities=good.priorities)
     with pytest.raises(ValueError, match="sizes"):
         planner(kind, fp).choose(bad)
 
@@ -95,8 +97,10 @@ def test_shape_mismatch_is_a_clear_error(kind, fp, ctx):
 @pytest.mark.parametrize("kind", ["greedy", "froshe", "fame"])
 def test_fp_planner_needs_priorities(kind, ctx):
     c = ctx([[1.0, 0, 1.2]])
-    no_fp = PlanningContext(0, c.position, c.velocity, c.viewpoints_positions,
-                            c.viewpoint_yaws, c.gains, c.distances, None)
+    no_fp = PlanningContext(drone_id=0, position=c.position, velocity=c.velocity,
+                            viewpoints_positions=c.viewpoints_positions,
+                            viewpoint_yaws=c.viewpoint_yaws, gains=c.gains,
+                            distances=c.distances, priorities=None)
     with pytest.raises(ValueError, match="priorities"):
         planner(kind, True).choose(no_fp)
     assert planner(kind, False).choose(no_fp).index == 0
@@ -114,7 +118,9 @@ def test_takes_real_priorities_of_either_clustering(kind, clustering, ctx, make_
     pr = FrontierPrioritizer(clustering=clustering, max_components=3, seed=0).prioritize(
         pos, gains, own)
     c = ctx(pos, gains)
-    c = PlanningContext(0, own, c.velocity, pos, c.viewpoint_yaws, gains, c.distances, pr)
+    c = PlanningContext(drone_id=0, position=own, velocity=c.velocity,
+                        viewpoints_positions=pos, viewpoint_yaws=c.viewpoint_yaws, gains=gains,
+                        distances=c.distances, priorities=pr)
     choice = planner(kind, True).choose(c)
     assert choice is not None and 0 <= choice.index < 18
     assert np.isfinite(choice.scores).all()
