@@ -4,18 +4,20 @@ gains -> Frontier Prioritization -> planner -> path -> limited setpoints -> MAVL
 :class:`Agent` is steppable: ``step()`` runs one control tick (at the mission's setpoint
 rate, >= 20 Hz). Perception (per scan), the exchange with peers and planning (viewpoints,
 routed gains, prioritisation, target choice, path, every ``planner.replan_period``
-seconds) run inline in the tick in lockstep runs (deterministic), or on one worker thread
-beside the control loop in real flights (``background=True``), so setpoints keep
-streaming at the setpoint rate while a scan registers or a mixture fits. The map and what
-is built on it belong to that one thread.
+seconds: :mod:`fp_flight.planning_round`) run inline in the tick in lockstep runs
+(deterministic), or on one worker thread beside the control loop in real flights
+(``background=True``), so setpoints keep streaming at the setpoint rate while a scan
+registers or a mixture fits. The map and what is built on it belong to that one thread.
 
 Frames: world ENU (metres) throughout; the vehicle link converts to the autopilot's NED.
 Plans and setpoints are in the map's frame (the LiDAR odometry); the autopilot's local
-frame is assumed to agree with it, as it does when the odometry feeds the autopilot's
-estimator (external vision on PX4 / ArduPilot). The emulated autopilot reports ground
-truth instead, so the odometry's drift (under 1 % of distance) shows as a path offset.
-With ``map.odometry = "autopilot"`` scans are placed with the autopilot's own poses
-(recorded every tick) and the map is in the autopilot's frame.
+frame agrees with it when the odometry feeds the autopilot's estimator (external vision on
+PX4 / ArduPilot). Where it does not (the emulated autopilot reports ground truth) the
+odometry's drift is measured and each setpoint shifted into the autopilot's frame
+(:class:`~fp_flight.control.autopilot_frame.AutopilotFrame`). With ``map.odometry =
+"autopilot"`` scans are placed with the autopilot's own poses (recorded every tick in a
+:class:`~fp_flight.pose_history.PoseHistory`) and the map is in the autopilot's frame.
+Angles: radians in :mod:`fp_flight.geometry`; ``*_deg`` values converted at the call.
 """
 
 from __future__ import annotations
@@ -44,13 +46,7 @@ from fp_flight.perception.autopilot_odometry import AutopilotOdometry, pose_hist
 from fp_flight.perception.scan import Scan
 from fp_flight.perception.scan_source import ScanSource
 from fp_flight.planners import separation_velocity
-from fp_flight.planning_round import (
-    Plan,
-    PlanningRound,
-    Snapshot,
-    peer_viewpoints_of,
-    peers_of,
-)
+from fp_flight.planning_round import Plan, PlanningRound, Snapshot, peer_viewpoints_of, peers_of
 from fp_flight.pose_history import PoseHistory
 from fp_flight.vehicle import Phase, VehicleLink
 
