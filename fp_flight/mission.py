@@ -132,7 +132,9 @@ class SensorConfig(_Section):
     matching (upright at 1.5 m with a 10 m range it sees no ground and height drifts by
     metres; inverted, -52..+7, it sees mostly flat ground and drifts horizontally), and
     the backward half looks up through the whole exploration band.
-    ``depth``: a depth camera ``fov_h`` x ``fov_v``.
+    ``depth``: a pinhole depth camera ``width`` x ``height`` px, ``fov_h`` wide and
+    ``fov_v_max - fov_v_min`` high (both below 180 deg), its optical axis at their mean
+    elevation; ``points``, ``axis_range`` and ``no_return`` are LiDAR-only.
     ``range`` is the maximum range (m); ``axis_range`` optionally limits it per body axis
     (x, y, z), as the paper's flights did. ``mount_pitch`` tilts the sensor down (deg) so
     that the ground stays in view and height stays observable.
@@ -163,6 +165,10 @@ class SensorConfig(_Section):
             raise ValueError("sensor.fov_v_min must be below sensor.fov_v_max")
         if self.min_range >= self.range:
             raise ValueError("sensor.min_range must be below sensor.range")
+        if self.model == "depth" and not (self.fov_h < 180 and self.fov_v_max - self.fov_v_min
+                                          < 180):
+            raise ValueError("sensor.model = 'depth' is a pinhole camera: sensor.fov_h and "
+                             "fov_v_max - fov_v_min must be below 180 deg")
         return self
 
 

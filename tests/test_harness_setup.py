@@ -12,12 +12,11 @@ import pytest
 from emulator.autopilot.fleet import Fleet
 from emulator.autopilot.vehicle import Vehicle
 from emulator.clock import SimClock
-from emulator.errors import UsageError
 from emulator.harness.lockstep import Lockstep
 from emulator.harness.setup import sensor_config, setup_mission
 from emulator.lidar_service import LidarService
 from emulator.sensors import DepthCamera, DepthConfig, pose_matrix
-from fp_flight.mission import mission_from_dict
+from fp_flight.mission import MissionError, mission_from_dict
 from fp_flight.perception.scan import Scan
 from fp_flight.perception.scan_source import UdpScanSource
 
@@ -114,7 +113,6 @@ def test_lidar_service_casts_the_missions_depth_camera() -> None:
 
 
 def test_a_depth_camera_needs_a_pinhole_field_of_view() -> None:
-    mission = mission_from_dict({"sensor": {"model": "depth"}})  # fov_h defaults to 360
-    with pytest.raises(UsageError, match="fov_h"):
-        sensor_config(mission)
+    with pytest.raises(MissionError, match="fov_h"):  # fov_h defaults to 360
+        mission_from_dict({"sensor": {"model": "depth"}})
     assert isinstance(sensor_config(mission_from_dict({"sensor": DEPTH})), DepthConfig)

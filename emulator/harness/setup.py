@@ -19,7 +19,6 @@ import numpy as np
 
 from emulator.autopilot.config import VehicleConfig
 from emulator.autopilot.flavors import rules_for
-from emulator.errors import UsageError
 from emulator.lidar_service import Home, SensorConfig, WorldSetup, mesh_bounds
 from emulator.sensors import DepthConfig, LidarConfig
 from emulator.sensors.stream import SCAN_PORT_BASE
@@ -56,7 +55,7 @@ def setup_mission(mission: Mission, scan_base_port: int = SCAN_PORT_BASE,
     real time). ``clear_starts``: without ``team.starts``, move the default start line
     clear of the world's obstacles (the returned mission names the poses); off for
     ``serve --mission``, whose agents read the mission file as written. Raises WorldError
-    for an unusable world, UsageError for a sensor the emulator cannot model."""
+    for an unusable world."""
     world = build_world(mission)
     if clear_starts:
         mission = with_clear_starts(mission, world)
@@ -112,12 +111,8 @@ def sensor_config(mission: Mission) -> SensorConfig:
                            fov_v=(s.fov_v_min, s.fov_v_max), fov_h=s.fov_h,
                            mount_pitch_deg=s.mount_pitch, axis_range=s.axis_range,
                            noise=s.noise, dropout=s.dropout, no_return=s.no_return, seed=seed)
-    fov_v = s.fov_v_max - s.fov_v_min
-    if not (s.fov_h < 180.0 and fov_v < 180.0):
-        raise UsageError(f"sensor.model = 'depth' is a pinhole camera: sensor.fov_h "
-                         f"({s.fov_h:g}) and fov_v_max - fov_v_min ({fov_v:g}) must be below "
-                         "180 deg")
-    return DepthConfig(width=s.width, height=s.height, fov_h=s.fov_h, fov_v=fov_v,
+    return DepthConfig(width=s.width, height=s.height, fov_h=s.fov_h,
+                       fov_v=s.fov_v_max - s.fov_v_min,
                        rate=s.rate, range=s.range, min_range=s.min_range, noise=s.noise,
                        dropout=s.dropout, mount_pitch_deg=s.mount_pitch,
                        elevation_deg=(s.fov_v_min + s.fov_v_max) / 2.0, seed=seed)
