@@ -12,10 +12,14 @@ on the ground; :meth:`start` begins the flavour's start sequence, see
 ArduCopter: GUIDED, arm, MAV_CMD_NAV_TAKEOFF) -> TAKEOFF -> READY (flying under our
 control: :meth:`send_setpoint` goes out) -> LANDING (after :meth:`finish`: land or RTL,
 disarm) -> DONE. PILOT: the vehicle left OFFBOARD/GUIDED because someone else changed the
-mode; we stop commanding and report (and take over again only if the mode is handed back
-to OFFBOARD/GUIDED). LINK_LOST: no autopilot heartbeat for ``heartbeat_timeout_s``; we
-keep streaming a hold at the last commanded position and resume when heartbeats return
-(to PILOT if the mode changed meanwhile).
+mode; we stop commanding and report, and take over again (holding where the vehicle is)
+when the pilot hands OFFBOARD/GUIDED back to an armed, airborne vehicle. Meanwhile the
+flavour keeps that hand-back possible (:meth:`Flavor.pilot_flies`: PX4 gets a hold
+stream at the vehicle's current position, which it ignores outside OFFBOARD but needs as
+its offboard signal; ArduCopter gets nothing). LINK_LOST: no autopilot heartbeat for
+``heartbeat_timeout_s``; we keep streaming a hold at the last commanded position (none if
+a pilot was flying: we no longer know where the vehicle is) and resume when heartbeats
+return (to PILOT if the mode changed meanwhile).
 
 The capabilities it joins, one module each: :mod:`~fp_flight.vehicle.channel` (encoder,
 addressing, counters, events), :mod:`~fp_flight.vehicle.telemetry` (messages -> state),
@@ -129,7 +133,7 @@ class VehicleLink:
 
     def finish(self) -> None:
         """End the flight: land (or RTL, per ``end_action``) and disarm. In PILOT the pilot
-        stays in charge and nothing is sent."""
+        stays in charge and no command is sent; if the pilot hands control back, we land."""
         self._finish_requested = True
         if self.phase in (Phase.PREFLIGHT, Phase.TAKEOFF, Phase.READY):
             if self.state.armed or not self.state.landed:
@@ -291,10 +295,13 @@ class VehicleLink:
         elif self.phase == Phase.LANDING:
             self._landing(now)
         elif self.phase == Phase.PILOT:
+            assert self.flavor is not None
             if st.mode == self.flavor_control_mode and st.armed and not st.landed:
                 self._event("info", f"control handed back ({st.mode}): holding here")
                 self.offboard.hold(st.position, st.yaw_deg)
                 self._set_phase(Phase.LANDING if self._finish_requested else Phase.READY)
+            else:
+                self.flavor.pilot_flies(self.flight, now)
 
     def _preflight(self, now: int) -> None:
         assert self.flavor is not None

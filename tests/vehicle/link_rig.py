@@ -1,8 +1,11 @@
-"""A lockstep rig: the emulated autopilot and a VehicleLink joined by a byte pipe."""
+"""A lockstep rig: the emulated autopilot and a VehicleLink joined by a byte pipe, and a
+pilot's ground station on its own link to the vehicle."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
+
+from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from emulator.autopilot.config import VehicleConfig
 from emulator.autopilot.vehicle import Vehicle
@@ -24,7 +27,8 @@ class Rig:
         self.link = VehicleLink(ours, self.clock, LinkConfig(start_enu=home, **link_kw))
         self.cut = False
         self.tx: list = []
-        self.link.on_message = lambda d, m: self.tx.append(m) if d == "tx" else None
+        self.rx: list = []
+        self.link.on_message = lambda d, m: (self.tx if d == "tx" else self.rx).append(m)
 
     @property
     def t(self) -> float:
@@ -56,3 +60,25 @@ class Rig:
         end = self.t + seconds
         while self.t < end:
             self.tick(each)
+
+
+class Pilot:
+    """A ground station (system 255) on its own MAVLink channel to the vehicle."""
+
+    def __init__(self, rig: Rig) -> None:
+        self.rig = rig
+        self.buf = bytearray()
+        self.mav = mav.MAVLink(self, srcSystem=255, srcComponent=190)
+
+    def write(self, b: bytes) -> None:
+        self.buf += b
+
+    def set_mode(self, flavor_mode: tuple[float, float, float]) -> None:
+        self.mav.command_long_send(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, *flavor_mode, 0, 0, 0, 0)
+        self.rig.vehicle.receive(bytes(self.buf), link=1)
+        self.buf.clear()
+
+    def acks(self) -> list[int]:
+        """MAV_RESULT of every DO_SET_MODE COMMAND_ACK the vehicle sent to this station."""
+        return [m.result for m in self.rig.rx if m.get_type() == "COMMAND_ACK"
+                and m.command == mav.MAV_CMD_DO_SET_MODE and m.target_system == 255]

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from link_rig import Rig
+from link_rig import Pilot, Rig
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from fp_flight.control.limiter import Geofence, SetpointLimiter
@@ -18,23 +18,6 @@ def ready(rig: Rig) -> None:
     rig.link.start()
     assert rig.run_until(lambda r: r.link.phase == Phase.READY, 20.0), rig.link.events
     assert rig.link.state.in_control
-
-
-class Pilot:
-    """A ground station on its own MAVLink channel to the vehicle."""
-
-    def __init__(self, rig: Rig) -> None:
-        self.rig = rig
-        self.buf = bytearray()
-        self.mav = mav.MAVLink(self, srcSystem=255, srcComponent=190)
-
-    def write(self, b: bytes) -> None:
-        self.buf += b
-
-    def set_mode(self, flavor_mode: tuple[float, float, float]) -> None:
-        self.mav.command_long_send(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, *flavor_mode, 0, 0, 0, 0)
-        self.rig.vehicle.receive(bytes(self.buf), link=1)
-        self.buf.clear()
 
 
 def fly(rig: Rig, path: np.ndarray, end_yaw: float | None = None) -> tuple[float, float]:
@@ -99,7 +82,10 @@ def test_pilot_takes_over_and_we_stop(flavor, mode):
     rig.tx.clear()
     rig.run_for(5.0)
     sent = {m.get_type() for m in rig.tx}
-    assert "SET_POSITION_TARGET_LOCAL_NED" not in sent and "COMMAND_LONG" not in sent
+    assert "COMMAND_LONG" not in sent
+    # PX4: only the offboard signal (a hold where the vehicle is, ignored outside OFFBOARD);
+    # ArduCopter: nothing, GUIDED needs no stream
+    assert ("SET_POSITION_TARGET_LOCAL_NED" in sent) == (flavor == "px4")
     assert rig.vehicle.truth.mode in ("AUTO.LOITER", "LOITER")  # never fought
     rig.link.finish()  # the pilot stays in charge
     rig.run_for(2.0)
@@ -186,3 +172,103 @@ def test_heartbeat_loss_during_takeoff_keeps_climbing(flavor):
     rig.link.transport.recv = real_recv
     assert rig.run_until(lambda r: r.link.phase == Phase.READY, 10.0), rig.link.events
     assert rig.vehicle.truth.position_enu[2] == pytest.approx(1.5, abs=0.2)
+
+
+PX4_LOITER, PX4_OFFBOARD = (1, 4, 3), (1, 6, 0)
+
+
+def _pilot_setpoints(rig: Rig) -> list:
+    return [m for m in rig.tx if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
+
+
+def test_px4_pilot_hands_offboard_back():
+    """Issue 16 item 5: in PILOT the link keeps PX4's offboard signal alive with a hold at
+    the vehicle's position (ignored outside OFFBOARD), so a hand-back is accepted."""
+    rig = Rig("px4")
+    ready(rig)
+    rig.run_for(1.0)
+    pilot = Pilot(rig)
+    pilot.set_mode(PX4_LOITER)
+    assert rig.run_until(lambda r: r.link.phase == Phase.PILOT, 3.0)
+    rig.run_for(1.0)  # LOITER settles
+    here = rig.vehicle.truth.position_enu.copy()
+    received = rig.vehicle.counters.setpoints
+    rig.tx.clear()
+    errors: list[float] = []
+
+    def each(r: Rig) -> None:
+        for m in _pilot_setpoints(r)[len(errors):]:  # each new setpoint vs the truth now
+            p_ned = np.array([m.x, m.y, m.z])
+            truth_ned = r.link.frame.to_ned(r.vehicle.truth.position_enu)
+            errors.append(float(np.linalg.norm(p_ned - truth_ned)))
+            assert (m.vx, m.vy, m.vz) == (0.0, 0.0, 0.0)
+
+    rig.run_for(5.0, each)
+    assert rig.vehicle.truth.mode == "AUTO.LOITER" and rig.link.phase == Phase.PILOT
+    assert len(errors) >= 95  # 20 Hz, the offboard stream rate
+    assert rig.vehicle.counters.setpoints - received >= 95  # and they arrived
+    assert max(errors) < 0.05  # each holds where the vehicle is
+    assert np.linalg.norm(rig.vehicle.truth.position_enu - here) < 0.03
+    pilot.set_mode(PX4_OFFBOARD)
+    assert rig.run_until(lambda r: r.link.phase == Phase.READY, 3.0), rig.link.events
+    assert pilot.acks() == [mav.MAV_RESULT_ACCEPTED] * 2  # LOITER, then OFFBOARD
+    assert rig.vehicle.truth.mode == "OFFBOARD"
+    assert any("handed back" in e.text for e in rig.link.events)
+    rig.run_for(2.0)
+    assert np.linalg.norm(rig.vehicle.truth.position_enu - here) < 0.05  # a hold, no jump
+    goal = here + np.array([2.0, 0.0, 0.0])
+    fly(rig, np.array([goal]))  # and we fly again
+    assert np.linalg.norm(rig.vehicle.truth.position_enu - goal) < 0.2
+
+
+def test_px4_hand_back_after_a_take_over_at_speed_holds_where_it_stopped():
+    """The hold streamed in PILOT is the vehicle's current position, not where the pilot
+    took over: PX4 flies the latest setpoint on entering OFFBOARD, and LOITER braked past
+    the take-over point, so that point would pull the vehicle back."""
+    rig = Rig("px4")
+    ready(rig)
+    link = rig.link
+    now = rig.clock.now_ns()
+    lim = SetpointLimiter(LIMITS, FENCE)
+    lim.reset(link.state.position, link.state.yaw_deg, now)
+    tr = Trajectory.along(np.vstack([link.state.position, [[12.0, 3.0, 1.5]]]), now, LIMITS,
+                          link.state.yaw_deg, None)
+    pilot = Pilot(rig)
+    taken_at: list[np.ndarray] = []
+
+    def each(r: Rig) -> None:
+        if r.link.phase == Phase.READY and r.clock.now_ns() % 50_000_000 == 0:
+            r.link.send_setpoint(lim.apply(tr.sample(r.clock.now_ns())))
+        if not taken_at and np.linalg.norm(r.vehicle.truth.velocity_enu) > 0.9:
+            taken_at.append(r.vehicle.truth.position_enu.copy())
+            pilot.set_mode(PX4_LOITER)
+
+    assert rig.run_until(lambda r: r.link.phase == Phase.PILOT, 20.0, each)
+    rig.run_for(3.0)  # braked and loitering
+    stopped = rig.vehicle.truth.position_enu.copy()
+    assert np.linalg.norm(stopped - taken_at[0]) > 0.15  # LOITER braked past the take-over
+    pilot.set_mode(PX4_OFFBOARD)
+    assert rig.run_until(lambda r: r.link.phase == Phase.READY, 3.0), rig.link.events
+    rig.run_for(3.0)
+    assert rig.vehicle.truth.mode == "OFFBOARD"
+    assert np.linalg.norm(rig.vehicle.truth.position_enu - stopped) < 0.02
+
+
+def test_no_hold_stream_while_a_pilot_flies_and_the_link_is_lost():
+    """In PILOT with the link lost we no longer know where the vehicle is: nothing is sent
+    (a stale hold could pull it back on a hand-back); the stream resumes with the link."""
+    rig = Rig("px4")
+    ready(rig)
+    Pilot(rig).set_mode(PX4_LOITER)
+    assert rig.run_until(lambda r: r.link.phase == Phase.PILOT, 3.0)
+    real_recv = rig.link.transport.recv
+    rig.link.transport.recv = lambda: real_recv() and b""  # we hear nothing
+    assert rig.run_until(lambda r: r.link.phase == Phase.LINK_LOST, 5.0)
+    rig.tx.clear()
+    rig.run_for(2.0)
+    assert not _pilot_setpoints(rig)
+    rig.link.transport.recv = real_recv
+    assert rig.run_until(lambda r: r.link.phase == Phase.PILOT, 3.0)
+    rig.tx.clear()
+    rig.run_for(1.0)
+    assert len(_pilot_setpoints(rig)) >= 19

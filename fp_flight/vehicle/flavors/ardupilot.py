@@ -1,7 +1,8 @@
 """ArduCopter: the mode number is custom_mode, flown in GUIDED with the autopilot's takeoff.
 
 The start sequence writes the speed limits, switches to GUIDED, arms and sends
-MAV_CMD_NAV_TAKEOFF (height above home); the autopilot climbs on its own.
+MAV_CMD_NAV_TAKEOFF (height above home); the autopilot climbs on its own. Nothing is
+streamed while a pilot flies another mode (:meth:`ArduCopterFlavor.pilot_flies`).
 """
 
 from __future__ import annotations
@@ -75,6 +76,15 @@ class ArduCopterFlavor(Flavor):
 
     def climb(self, flight: Flight, now: int) -> None:
         """Nothing to send: the autopilot flies MAV_CMD_NAV_TAKEOFF on its own."""
+
+    def pilot_flies(self, flight: Flight, now: int) -> None:
+        """Nothing to send. GUIDED needs no setpoint stream to be entered (ModeGuided::init
+        holds where the vehicle is), and ArduCopter drops SET_POSITION_TARGET_LOCAL_NED only
+        while ``!copter.flightmode->in_guided_mode()`` (ArduCopter/GCS_MAVLink_Copter.cpp,
+        handle_message_set_position_target_local_ned). in_guided_mode() is also true in
+        AUTO while a NAV_GUIDED_ENABLE item or a NAV_SCRIPT_TIME runs (ModeAuto in
+        ArduCopter/mode.h): a stream there would be flown in the middle of the pilot's
+        mission."""
 
 
 ARDUCOPTER = ArduCopterFlavor()

@@ -2,8 +2,9 @@
 
 A :class:`Flavor` names the modes (HEARTBEAT.custom_mode <-> name, MAV_CMD_DO_SET_MODE
 params), the mode we fly in and the land/RTL/failsafe modes, the parameters that cap the
-autopilot's own speeds, and the flavour's start sequence (:meth:`Flavor.preflight`) and
-climb (:meth:`Flavor.climb`). The link calls these and never tests a flavour's name.
+autopilot's own speeds, the flavour's start sequence (:meth:`Flavor.preflight`) and
+climb (:meth:`Flavor.climb`), and what keeps a hand-back possible while a pilot flies
+(:meth:`Flavor.pilot_flies`). The link calls these and never tests a flavour's name.
 Adding an autopilot: one module with a subclass, registered in
 :data:`fp_flight.vehicle.flavors.FLAVORS`.
 """
@@ -62,6 +63,13 @@ class Flavor(ABC):
     @abstractmethod
     def climb(self, flight: Flight, now: int) -> None:
         """One tick of TAKEOFF, before the link checks the height."""
+
+    @abstractmethod
+    def pilot_flies(self, flight: Flight, now: int) -> None:
+        """One tick of PILOT (someone else chose another mode and flies the vehicle): send
+        what the autopilot needs to accept :attr:`control_mode` when the pilot hands it
+        back, and never anything it would fly meanwhile or that would move the vehicle on
+        the hand-back."""
 
     def request_mode(self, flight: Flight, mode: str, now: int) -> None:
         """MAV_CMD_DO_SET_MODE to ``mode``, re-sent until the heartbeat shows it."""

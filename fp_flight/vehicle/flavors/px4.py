@@ -3,7 +3,9 @@
 PX4 packs its mode into HEARTBEAT.custom_mode as main mode (bits 16-23) and sub mode
 (bits 24-31). OFFBOARD needs a setpoint stream before it is accepted, so the start
 sequence streams a hold for ``offboard_warmup_s``, writes the speed limits, switches to
-OFFBOARD, arms and then climbs on our setpoints at ``climb_rate``.
+OFFBOARD, arms and then climbs on our setpoints at ``climb_rate``. While a pilot flies
+another mode it keeps that setpoint stream alive (:meth:`PX4Flavor.pilot_flies`), so the
+pilot can hand OFFBOARD back.
 """
 
 from __future__ import annotations
@@ -96,6 +98,27 @@ class PX4Flavor(Flavor):
         p = np.array([off.hold_p[0], off.hold_p[1], z])
         if off.due(now):
             off.send_target(p, np.array([0.0, 0.0, vz]), off.hold_yaw)
+
+    def pilot_flies(self, flight: Flight, now: int) -> None:
+        """While the vehicle is armed and airborne, stream a hold at its current position
+        and yaw (zero velocity) once per setpoint period.
+
+        PX4 accepts OFFBOARD only while an offboard setpoint arrived within COM_OF_LOSS_T
+        (commander, HealthAndArmingChecks/checks/offboardCheck.cpp: offboard_control_mode
+        must be recent), and outside OFFBOARD it flies none of them (mavlink_receiver.cpp
+        publishes offboard_control_mode for every SET_POSITION_TARGET_LOCAL_NED but the
+        trajectory_setpoint only "once in OFFBOARD"). So the stream is the signal a
+        hand-back needs and is ignored until then. It holds where the vehicle *is*, not
+        where the pilot took over: the pilot may have flown it elsewhere, and LOITER brakes
+        beyond the take-over point, so a setpoint there would pull the vehicle back the
+        moment PX4 obeys it; the current position, re-read every tick, makes the hand-back
+        a hold. Nothing on the ground or disarmed: the link takes control back only from
+        an airborne, armed vehicle.
+        """
+        st = flight.state
+        if st.armed and not st.landed:
+            flight.offboard.hold(st.position, st.yaw_deg)
+            flight.offboard.stream_hold(now)
 
 
 PX4 = PX4Flavor()
