@@ -10,6 +10,7 @@ class Counters:
     """Per-vehicle counts. Everything under "dropped" was discarded without effect."""
 
     rx_bytes: int = 0
+    rx_datagrams: int = 0
     rx_messages: int = 0
     tx_messages: int = 0
     tx_bytes: int = 0
@@ -20,6 +21,8 @@ class Counters:
     junk_bytes: int = 0
     bad_crc: int = 0
     malformed: int = 0
+    truncated: int = 0
+    """Frames cut off at the end of a datagram (their bytes dropped with them)."""
     bad_signature: int = 0
     unsigned_rejected: int = 0
     unknown_message: int = 0
@@ -35,8 +38,8 @@ class Counters:
     offboard_losses: int = 0
     guided_timeouts: int = 0
 
-    DROPPED = ("bad_crc", "malformed", "bad_signature", "unsigned_rejected", "unknown_message",
-               "wrong_target", "out_of_range", "unknown_param", "handler_errors")
+    DROPPED = ("bad_crc", "malformed", "truncated", "bad_signature", "unsigned_rejected",
+               "unknown_message", "wrong_target", "out_of_range", "unknown_param", "handler_errors")
 
     @property
     def dropped(self) -> int:

@@ -1,4 +1,5 @@
-"""The MAVLink endpoint of one vehicle: a parser per client link, MAVLink 2 signing, the
+"""The MAVLink endpoint of one vehicle: a parser per client link (a byte stream per TCP
+connection; on a UDP socket, each datagram parsed on its own), MAVLink 2 signing, the
 sorting of what arrives (bad data, wrong target: counted and dropped) and the queue of
 outgoing frames.
 
@@ -16,6 +17,7 @@ from emulator.autopilot.counters import Counters
 from emulator.autopilot.mav import (
     SIGNING_EPOCH_UNIX_S,
     FrameSink,
+    drop_partial_frame,
     field_packer,
     mavlink,
     new_mavlink,
@@ -52,17 +54,33 @@ class Endpoint:
 
     # -- in ----------------------------------------------------------------------------
     def parse(self, data: bytes, link: int) -> list[M.MAVLink_message] | tuple:
-        """The messages in a chunk of client bytes (``link``: the client's own parser).
-        A parser failure counts as malformed and yields nothing."""
+        """The messages in a chunk of a client's byte stream (``link``: the client's own
+        parser; a frame may span chunks). A parser failure counts as malformed and yields
+        nothing."""
         self._counters.rx_bytes += len(data)
-        parser = self._parsers.get(link)
-        if parser is None:
-            parser = self._parsers[link] = self._new_parser()
+        parser = self._parser(link)
         try:
             return parser.parse_buffer(data) or ()
         except Exception:  # noqa: BLE001 - robust parsing should not raise; never let it out
             self._counters.malformed += 1
             return ()
+
+    def parse_datagram(self, data: bytes, link: int) -> list[M.MAVLink_message] | tuple:
+        """The messages in one datagram, parsed on its own: a frame cut off at its end is
+        dropped and counted (``truncated``), never completed by the next datagram. ``link``
+        keeps the signing state (stream timestamps) shared by every sender on the link."""
+        c = self._counters
+        c.rx_datagrams += 1
+        c.rx_bytes += len(data)
+        parser = self._parser(link)
+        try:
+            msgs = parser.parse_buffer(data) or ()
+        except Exception:  # noqa: BLE001 - robust parsing should not raise; never let it out
+            c.malformed += 1
+            msgs = ()
+        if drop_partial_frame(parser):
+            c.truncated += 1
+        return msgs
 
     def accept(self, m: M.MAVLink_message) -> bool:
         """Whether a parsed message is for this vehicle; bad data (junk, CRC, signature),
@@ -152,6 +170,12 @@ class Endpoint:
     def _signing_ts(self) -> int:
         unix = self._epoch_unix_s + self._clock.now_ns() / NS_PER_S
         return int((unix - SIGNING_EPOCH_UNIX_S) * 100_000)
+
+    def _parser(self, link: int) -> M.MAVLink:
+        parser = self._parsers.get(link)
+        if parser is None:
+            parser = self._parsers[link] = self._new_parser()
+        return parser
 
     def _new_parser(self) -> M.MAVLink:
         p = new_mavlink(None, self._config.system_id, self._config.component_id)

@@ -55,6 +55,22 @@ def new_mavlink(sink: FrameSink | None, system_id: int, component_id: int) -> ma
     return m
 
 
+def drop_partial_frame(parser: mavlink.MAVLink) -> int:
+    """Forget the bytes a parser holds of a frame not yet complete; the number dropped.
+
+    Datagram links call it after each datagram: a datagram holds whole frames, so a frame
+    cut off at its end will never be completed, and must not swallow the frames of the
+    next datagram (from this sender or another). The parser's signing state stays."""
+    n = len(parser.buf) - parser.buf_index
+    if n == 0:  # pymavlink has reset itself (the common case: nothing to drop)
+        return 0
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+    parser.have_prefix_error = False
+    return n
+
+
 _V2_HEADER = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")
 

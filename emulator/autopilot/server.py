@@ -3,7 +3,8 @@
 Each flavour names its SITL port convention (``FlavorRules.base_port``, ``port_stride``,
 ``transport``). PX4 (udp): vehicle i owns a UDP socket on 127.0.0.1 (ephemeral port),
 sends to 127.0.0.1:(base_port + i) (default 14540 + i, where MAVSDK's
-``udpin://0.0.0.0:14540`` listens) and replies to whoever last talked to it. ArduPilot
+``udpin://0.0.0.0:14540`` listens) and replies to whoever last talked to it; each datagram
+it receives is parsed on its own (``Vehicle.receive_datagram``). ArduPilot
 (tcp): vehicle i is a TCP server on 127.0.0.1:(base_port + 10 i) (default 5760 + 10 i);
 several clients may connect, each gets the full telemetry and has its own parser.
 
@@ -30,6 +31,7 @@ from emulator.autopilot.vehicle import Vehicle
 from emulator.clock import ScaledWallClock
 
 MAX_DATAGRAM = 1400
+MAX_DATAGRAMS_PER_READ = 256
 MAX_TCP_BACKLOG_BYTES = 1 << 20
 
 
@@ -91,7 +93,10 @@ class UdpLink:
         self.tx_errors = 0
 
     def readable(self) -> None:
-        while True:
+        """Drain up to MAX_DATAGRAMS_PER_READ datagrams, each parsed on its own (a flood
+        cannot starve the tick loop; the kernel drops what overflows the socket buffer,
+        as on any UDP link)."""
+        for _ in range(MAX_DATAGRAMS_PER_READ):
             try:
                 data, addr = self.sock.recvfrom(65535)
             except (BlockingIOError, InterruptedError):
@@ -100,7 +105,7 @@ class UdpLink:
                 self.tx_errors += 1
                 return
             self.remote = addr
-            self.v.receive(data)
+            self.v.receive_datagram(data)
 
     def flush(self) -> None:
         frames = self.v.outgoing_frames()

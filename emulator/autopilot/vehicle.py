@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -116,15 +116,17 @@ class Vehicle:
 
     # ------------------------------------------------------------------ public API --
     def receive(self, data: bytes, link: int = 0) -> None:
-        """Feed raw MAVLink bytes from a client (any chunking). ``link`` separates clients
-        (one parser each). Bad input is dropped and counted; this never raises."""
-        for m in self.endpoint.parse(data, link):
-            try:
-                if self.endpoint.accept(m):
-                    self._handle(m)
-            except Exception as err:  # noqa: BLE001 - one bad message must not stop the loop
-                self.counters.handler_errors += 1
-                self.event("error", f"handling {m.get_type()}: {err!r}")
+        """Feed raw MAVLink bytes from a client's byte stream (any chunking; TCP). ``link``
+        separates clients (one parser each). Bad input is dropped and counted; this never
+        raises."""
+        self._dispatch(self.endpoint.parse(data, link))
+
+    def receive_datagram(self, data: bytes, link: int = 0) -> None:
+        """Feed one whole datagram (UDP): its frames are parsed on their own, a frame cut
+        off at its end is dropped and counted, and nothing carries over to the next
+        datagram, from this sender or any other. Signing state is kept per ``link``. Bad
+        input is dropped and counted; this never raises."""
+        self._dispatch(self.endpoint.parse_datagram(data, link))
 
     def step(self, dt_s: float) -> None:
         """Advance kinematics, timers, failsafes and telemetry by ``dt_s`` seconds.
@@ -280,6 +282,15 @@ class Vehicle:
         self.event("crash", why)
 
     # ---------------------------------------------------------------------- inside --
+    def _dispatch(self, msgs: Iterable[M.MAVLink_message]) -> None:
+        for m in msgs:
+            try:
+                if self.endpoint.accept(m):
+                    self._handle(m)
+            except Exception as err:  # noqa: BLE001 - one bad message must not stop the loop
+                self.counters.handler_errors += 1
+                self.event("error", f"handling {m.get_type()}: {err!r}")
+
     def _handle(self, m: M.MAVLink_message) -> None:
         handler = _HANDLERS.get(m.get_msgId())
         if handler is None:
