@@ -32,8 +32,9 @@ def round_of(n: int, rng: np.random.Generator, fp: FrontierPrioritizer) -> Plann
         return np.r_[rng.uniform(0, 50, 2), 1.2]
 
     peers = [PeerInfo(k, spot(), target=spot()) for k in (1, 2, 3)]
-    return PlanningContext(0, own, np.array([0.7, 0.7, 0.0]), pos, np.zeros(n), gains, d,
-                           fp.prioritize(pos, gains, own), peers)
+    return PlanningContext(drone_id=0, position=own, velocity=np.array([0.7, 0.7, 0.0]),
+                           viewpoints_positions=pos, viewpoint_yaws=np.zeros(n), gains=gains,
+                           distances=d, priorities=fp.prioritize(pos, gains, own), peers=peers)
 
 
 def main() -> None:
