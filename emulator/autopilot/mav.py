@@ -48,9 +48,36 @@ def signing_secret(key: bytes | str) -> bytes:
     return hashlib.sha256(raw).digest()
 
 
-def new_mavlink(sink: FrameSink | None, system_id: int, component_id: int) -> mavlink.MAVLink:
+class Codec(mavlink.MAVLink):
+    """pymavlink's codec, checking an incoming signature before its timestamp.
+
+    pymavlink records a stream's timestamp before it compares the signature, so one frame
+    signed with any key and a far-future timestamp makes every later genuine frame of that
+    (link id, system, component) stream "old". The MAVLink C library (what PX4 and
+    ArduPilot run) compares the signature first; so does this."""
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
+        s = self.signing
+        h = hashlib.sha256(s.secret_key)
+        h.update(msgbuf[:-6])
+        if h.digest()[:6] != msgbuf[-6:]:
+            return False
+        tlow, thigh = self.mav_sign_unpacker.unpack(msgbuf[-12:-6])
+        timestamp = tlow + (thigh << 32)
+        key = (msgbuf[-13], srcSystem, srcComponent)
+        last = s.stream_timestamps.get(key)
+        if last is not None and timestamp <= last:
+            return False  # replayed or reordered
+        if last is None and timestamp + 6000 * 1000 < s.timestamp:
+            return False  # a new stream more than a minute behind us
+        s.stream_timestamps[key] = timestamp
+        s.timestamp = max(s.timestamp, timestamp)
+        return True
+
+
+def new_mavlink(sink: FrameSink | None, system_id: int, component_id: int) -> Codec:
     """A pymavlink codec that never raises on bad input (robust parsing)."""
-    m = mavlink.MAVLink(sink, srcSystem=system_id, srcComponent=component_id)
+    m = Codec(sink, srcSystem=system_id, srcComponent=component_id)
     m.robust_parsing = True
     return m
 

@@ -146,6 +146,28 @@ def test_signing_rejects_unsigned_and_wrong_key(lockstep):
     assert parsed and all(m.get_type() == "BAD_DATA" for m in parsed)
 
 
+def test_a_forged_signature_does_not_poison_the_stream(lockstep):
+    """A frame signed with a wrong key and a far-future timestamp, on the ground station's
+    own (link id, system, component) stream, is rejected and leaves the stream's timestamp
+    alone: the genuine commands after it are still answered (MAVLink C library order:
+    signature first, then timestamp)."""
+    key = "fp-flight test key"
+    v, gcs = lockstep("px4", key=key)
+    forged = FrameSink()
+    fm = new_mavlink(forged, 255, 190)
+    fm.signing.secret_key = b"\x01" * 32
+    fm.signing.sign_outgoing = True
+    fm.signing.link_id = gcs.mav.signing.link_id
+    fm.signing.timestamp = 2**47
+    _version_request(fm)
+    v.receive(b"".join(forged.drain()))
+    assert v.counters.bad_signature == 1
+    for _ in range(3):
+        _version_request(gcs.mav)
+    assert len(_acks(gcs)) == 3
+    assert v.counters.bad_signature == 1
+
+
 def test_a_failing_world_hook_does_not_stop_the_vehicle(lockstep):
     v, gcs = lockstep("px4")
 
