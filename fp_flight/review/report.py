@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import base64
 import html
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 from fp_flight.review import metrics, plots
@@ -94,12 +95,7 @@ def flight_section(f: Flight, s: dict[str, Any]) -> str:
     ]
     for title, make in figures:
         parts.append(f"<h2>{_e(title)}</h2>{_img(make(), title)}")
-    links = [[f"uav{p['drone']}", peer, *c.values()] for p in s["per_drone"]
-             for peer, c in p["comms"].items()]
-    if links:
-        parts.append("<h2>Links (totals)</h2>")
-        parts.append(_table(links, ["drone", "peer", "bytes tx", "bytes rx", "packets tx",
-                                    "packets rx", "dropped"]))
+    parts += _links(s["per_drone"])
     mav = [[f"uav{p['drone']}", ", ".join(f"{k}: {v}" for k, v in p["mavlink"].items())]
            for p in s["per_drone"] if p["mavlink"]]
     if mav:
@@ -114,16 +110,41 @@ def flight_section(f: Flight, s: dict[str, Any]) -> str:
     return "\n".join(parts)
 
 
+_LINK_COLS = ("bytes_tx", "bytes_rx", "packets_tx", "packets_rx", "dropped")
+
+
+def _links(per_drone: list[dict[str, Any]]) -> list[str]:
+    """The per-link totals table and the drops-by-reason table (one row per drone, link
+    and reason; "none" when nothing was dropped)."""
+    links = [[f"uav{p['drone']}", peer, *(c[k] for k in _LINK_COLS)] for p in per_drone
+             for peer, c in p["comms"].items()]
+    if not links:
+        return []
+    drops = [[f"uav{p['drone']}", peer, reason, n] for p in per_drone
+             for peer, c in p["comms"].items() for reason, n in c["drop_reasons"].items()]
+    return ["<h2>Links (totals)</h2>",
+            _table(links, ["drone", "peer", "bytes tx", "bytes rx", "packets tx",
+                           "packets rx", "dropped"]),
+            "<h2>Drops by reason</h2>",
+            _table(drops, ["drone", "link", "reason", "count"]) if drops
+            else "<p>No datagram was dropped on any link.</p>"]
+
+
 def comparison_rows(summaries: list[dict[str, Any]]) -> list[list[Any]]:
     """One row per metric, one column per flight."""
     return [[label, *(s.get(key) for s in summaries)] for key, label in COMPARE_KEYS]
 
 
-def render_html(flights: list[Flight], summaries: list[dict[str, Any]]) -> str:
-    """The whole report: a comparison table when there are several flights, then each
-    flight's section."""
+def render_html(flights: list[Flight], summaries: list[dict[str, Any]],
+                unreadable: Sequence[tuple[Path, str]] = ()) -> str:
+    """The whole report: the logs that could not be read (path, why), a comparison table
+    when there are several flights, then each flight's section."""
     names = ", ".join(f.name for f in flights)
     body = []
+    if unreadable:
+        body.append('<div class="warn"><b>Not reviewed</b> (unreadable logs):'
+                    + _table([[p.name, msg] for p, msg in unreadable], ["log", "problem"])
+                    + "</div>")
     if len(flights) > 1:
         body.append("<h1>Comparison</h1>")
         body.append(_table(comparison_rows(summaries),

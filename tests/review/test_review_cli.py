@@ -69,7 +69,7 @@ def test_default_out_dir_is_next_to_log(logs) -> None:
 
 
 def test_review_without_truth_uses_estimates(logs, tmp_path: Path) -> None:
-    _, (s,) = review_logs([logs["real"]], str(tmp_path))
+    _, (s,), _ = review_logs([logs["real"]], str(tmp_path))
     assert not s["has_truth"] and s["coverage_source"] == "estimate"
     assert s["coverage_final"] is not None
     assert all(p["drift_final_m"] is None for p in s["per_drone"])
@@ -118,8 +118,8 @@ def test_damaged_chunk_is_skipped_and_the_rest_reviewed(logs, tmp_path: Path) ->
     data[off + size // 2: off + size // 2 + 64] = bytes(64)   # damage one chunk's payload
     bad = tmp_path / "damaged.mcap"
     bad.write_bytes(bytes(data))
-    _, (whole,) = review_logs([logs["fp"]], str(tmp_path / "whole"))
-    _, (s,) = review_logs([bad], str(tmp_path))
+    _, (whole,), _ = review_logs([logs["fp"]], str(tmp_path / "whole"))
+    _, (s,), _ = review_logs([bad], str(tmp_path))
     assert s["damaged_chunks"] == 1 and not s["truncated"] and "damaged" in s["problem"]
     assert s["duration_s"] == whole["duration_s"]                 # read past the damage
     assert 0.8 * whole["messages"] < s["messages"] < whole["messages"]
@@ -182,6 +182,36 @@ def test_limits_and_name_come_from_metadata_mission_json(tmp_path: Path) -> None
                                    "seed": "4"}) as log:
         for k in range(30):
             log.pose("/uav0/pose", k * 100_000_000, (k * 0.05, 0, 1))
-    _, (s,) = review_logs([path], str(tmp_path))
+    _, (s,), _ = review_logs([path], str(tmp_path))
     assert s["flight"] == "hall-run" and s["drones"] == 3 and s["seed"] == "4"
     assert s["limits"]["v_max"] == 0.7 and s["limits"]["source"] == "metadata mission"
+
+
+@pytest.mark.parametrize("content", [b"hello, not a log\n",
+                                     b"\x89MCAP0\r\n" + bytes(range(256)) * 3])
+def test_good_log_is_reported_beside_a_bad_one(logs, tmp_path: Path, content: bytes) -> None:
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(content)
+    res = _cli(str(logs["fp"]), str(bad), "--out", str(tmp_path / "r"))
+    assert res.returncode == 2                                   # one input was bad
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "bad.mcap" in lines[0] and "Traceback" not in res.stderr
+    assert "forest-fp" in res.stdout
+    html = (tmp_path / "r" / "report.html").read_text()
+    assert "Flight review: forest-fp" in html
+    assert "Not reviewed" in html and "bad.mcap" in html
+    doc = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert [f["flight"] for f in doc["flights"]] == ["forest-fp"]
+    assert [u["log"] for u in doc["unreadable"]] == [str(bad)]
+    assert "comparison" not in doc
+
+
+def test_only_bad_logs_exit_2_with_one_line_each(tmp_path: Path) -> None:
+    bad = [tmp_path / "a.mcap", tmp_path / "b.mcap"]
+    for p in bad:
+        p.write_bytes(b"not a log")
+    res = _cli(*map(str, bad), "--out", str(tmp_path / "r"))
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 2 and "a.mcap" in lines[0] and "b.mcap" in lines[1]
+    assert not (tmp_path / "r" / "report.html").exists()
