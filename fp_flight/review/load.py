@@ -38,6 +38,20 @@ def _vec(v: Any) -> tuple[float, float, float]:
     return _num(v[0]), _num(v[1]), _num(v[2])
 
 
+def drop_reasons(text: Any) -> dict[str, int]:
+    """The ``reason`` field of a ``/uav{i}/comms`` record (``"bad_hmac=1 too_old=3"``) as
+    counts by reason; ``ValueError`` unless it is such a text."""
+    if not isinstance(text, str):
+        raise ValueError(f"not a reason list: {text!r}")
+    out: dict[str, int] = {}
+    for item in text.split():
+        key, sep, n = item.partition("=")
+        if not sep or not key or not n.isdigit():
+            raise ValueError(f"not a reason=count pair: {item!r}")
+        out[key] = int(n)
+    return out
+
+
 def _arr(rows: list[tuple[float, ...]], width: int) -> np.ndarray:
     """Rows of floats to an (N, width) array."""
     return np.array(rows, dtype=float).reshape(len(rows), width) if rows else \
@@ -75,7 +89,9 @@ class Limits:
 
 @dataclass
 class Drone:
-    """Everything the log says about one drone. ``*_t``: (N,) seconds."""
+    """Everything the log says about one drone. ``*_t``: (N,) seconds. ``comms``: per
+    link, its ``/comms`` records (t, bytes tx, bytes rx, packets tx, packets rx, dropped);
+    ``comms_drops``: per link, the drops by reason of its last record."""
 
     index: int
     pose_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -99,6 +115,7 @@ class Drone:
     responsibility: dict[str, Any] | None = None
     responsibility_t: float = math.nan
     comms: dict[str, np.ndarray] = field(default_factory=dict)
+    comms_drops: dict[str, dict[str, int]] = field(default_factory=dict)
     mavlink: Counter[str] = field(default_factory=Counter)
     map_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     scans: int = 0
@@ -191,6 +208,7 @@ def load_flight(path: str | Path) -> Flight:
     logs: list[tuple[float, int, str, str]] = []
     mission_msg: dict[str, Any] | None = None
     route: dict[str, tuple[str, int | None]] = {}
+    drops: dict[tuple[int | None, str], tuple[float, dict[str, int]]] = {}
     bad = 0
     t_end = 0
     for m in reader.messages():
@@ -237,9 +255,12 @@ def load_flight(path: str | Path) -> Flight:
                                         _effective(msg.get("weights") or []),
                                         _num(msg.get("n_viewpoints"))))
             elif leaf == "comms":
-                rows[(i, "comms:" + str(msg.get("peer", "?")))].append(
+                peer, reasons = str(msg.get("peer", "?")), drop_reasons(msg.get("reason", ""))
+                rows[(i, "comms:" + peer)].append(
                     (t, *(_num(msg[k]) for k in ("bytes_tx", "bytes_rx", "packets_tx",
                                                  "packets_rx", "dropped"))))
+                if t >= drops.get((i, peer), (-math.inf, {}))[0]:
+                    drops[(i, peer)] = (t, reasons)
             elif leaf in ("mavlink/tx", "mavlink/rx") and i is not None:
                 mav[i][f"{leaf[-2:]} {msg.get('name', '?')}"] += 1
             elif m.topic == topics.TRUTH_COVERAGE:
@@ -281,6 +302,9 @@ def load_flight(path: str | Path) -> Flight:
             bad += 1
     for i, c in mav.items():
         drones[i].mavlink = c
+    for (i, peer), (_t, reasons) in drops.items():
+        if i in drones:
+            drones[i].comms_drops[peer] = reasons
     for i, n in scans.items():
         drones[i].scans = n
     ct, team, per = _coverage(cov_rows, len(indices))
@@ -289,6 +313,28 @@ def load_flight(path: str | Path) -> Flight:
     return Flight(Path(path), str(name), reader.metadata, limits, reader.truncated,
                   reader.problem, t_end * 1e-9, drones, ct, team, per, logs, counts, bad,
                   reader.damaged_chunks)
+
+
+LINK_COUNTS = ("packets_tx", "packets_rx", "bytes_tx", "bytes_rx")
+"""The cumulative counters of a ``/uav{i}/comms`` record besides its drops."""
+
+
+def last_comms(path: str | Path, drone: int) -> dict[str, dict[str, Any]]:
+    """The last ``/uav{drone}/comms`` record of each link in the log at ``path`` (records
+    that do not parse are skipped): peer label -> :data:`LINK_COUNTS` and ``dropped``
+    (counts by reason). Raises ``BadInput`` if it is not MCAP."""
+    out: dict[str, tuple[int, dict[str, Any]]] = {}
+    for m in LogReader(path).messages({topics.uav(drone, "comms")}):
+        try:
+            msg = m.json()
+            rec = {k: int(msg[k]) for k in LINK_COUNTS}
+            rec["dropped"] = drop_reasons(msg.get("reason", ""))
+            peer = str(msg["peer"])
+        except (ValueError, KeyError, TypeError, AttributeError):
+            continue
+        if peer not in out or m.log_time_ns >= out[peer][0]:
+            out[peer] = (m.log_time_ns, rec)
+    return {peer: rec for peer, (_t, rec) in sorted(out.items())}
 
 
 def _grid_occupied(message: dict[str, Any]) -> np.ndarray:

@@ -195,9 +195,10 @@ def summarise(flight: Flight) -> dict[str, Any]:
         _, sp_c, acc_c = speeds(d.sp_t, d.sp_vel)
         dt_, dr = drift(d)
         own = d.cov[np.isfinite(d.cov)]
-        comms = {peer: {k: int(a[-1, n + 1]) for n, k in enumerate(
-            ("bytes_tx", "bytes_rx", "packets_tx", "packets_rx", "dropped"))}
-            for peer, a in d.comms.items() if len(a)}
+        comms = {peer: {**{k: int(a[-1, n + 1]) for n, k in enumerate(
+            ("bytes_tx", "bytes_rx", "packets_tx", "packets_rx", "dropped"))},
+            "drop_reasons": dict(sorted(d.comms_drops.get(peer, {}).items()))}
+            for peer, a in sorted(d.comms.items()) if len(a)}
         travelled = path_length(_track(d)[1])
         per_drone.append({
             "drone": i,
