@@ -2,28 +2,43 @@
 
 Connects to one autopilot (PX4 or ArduPilot, detected from its heartbeat), reads scans
 from a scan source, explores with the mission's planner, and lands when nothing reachable
-is left to explore, when the mission's time limit passes, or on Ctrl-C / SIGTERM. The
-control loop runs at the mission's setpoint rate on the wall clock; planning runs on a
-worker thread beside it.
+is left to explore, when the mission's time limit passes, when the start sequence fails
+for good, or on Ctrl-C / SIGTERM. The control loop runs at the mission's setpoint rate on
+the wall clock; planning runs on a worker thread beside it.
+
+If a pilot takes the vehicle into another mode, the agent stops commanding and waits: it
+flies again when the pilot hands the control mode back (see
+:mod:`fp_flight.vehicle.link`), and exits, leaving the pilot in charge, when it was asked
+to end meanwhile or the pilot has landed and disarmed. Every exit prints one line on
+stderr, ``fp-flight fly: <why>; <what the vehicle was left doing>`` (:class:`FlyEnding`),
+also logged as an event.
 """
 
 from __future__ import annotations
 
 import argparse
 import signal
+import sys
 import time
+import traceback
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from fp_flight.clock import MonotonicClock
+from fp_flight.clock import NS_PER_S, Clock, MonotonicClock
 from fp_flight.comms import comms_for_mission
 from fp_flight.errors import BadInput
 from fp_flight.mission import load_mission
 from fp_flight.perception.scan_source import open_scan_source
-from fp_flight.vehicle import open_transport
+from fp_flight.vehicle import Phase, VehicleState, open_transport
 from fp_flight.wiring import build_agent, open_log
+
+if TYPE_CHECKING:
+    from fp_flight.agent import Agent
 
 COMMS_PORT_BASE = 7600
 """Drone I listens for its peers on UDP 7600+I unless ``--listen`` says otherwise."""
+LINK_LOST_GIVE_UP_S = 30.0
+"""Once asked to end, how long (s) a lost autopilot link may keep ``fly`` waiting to land."""
 
 
 def _hostport(text: str, flag: str) -> tuple[str, int]:
@@ -33,8 +48,121 @@ def _hostport(text: str, flag: str) -> tuple[str, int]:
     return (host or "0.0.0.0", int(port))
 
 
+def vehicle_left(state: VehicleState, ground_z: float, flew: bool) -> str:
+    """What the vehicle was left doing, for the exit line: ``landed and disarmed`` after
+    our landing, else armed or not, on the ground or how high above the start (world ENU
+    z, m), and in which mode (``last seen`` when the autopilot link is lost)."""
+    if state.system_id is None:
+        return "no autopilot heard; nothing flown"
+    if state.phase == Phase.DONE and state.landed and not state.armed:
+        return "landed and disarmed" if flew else "never took off; vehicle disarmed on the ground"
+    seen = "vehicle left" if state.connected else "vehicle last seen"
+    armed = "armed" if state.armed else "disarmed"
+    height = float(state.position[2]) - ground_z
+    where = "on the ground" if state.landed else f"airborne {height:.1f} m above its start"
+    return f"{seen} {armed}, {where}, in {state.mode or 'an unknown mode'}"
+
+
+class FlyEnding:
+    """Why ``fly`` ends and what it leaves the vehicle doing.
+
+    :meth:`tick` runs after every ``agent.step()``: it asks the agent to finish (land) once
+    a reason to end comes (a stop signal, everything explored, the time limit, a start
+    sequence that failed for good) and says when the loop is over: the link is DONE; or a
+    pilot has control and we were asked to end, or the pilot landed and disarmed; or we
+    were asked to end and the autopilot link stayed lost ``LINK_LOST_GIVE_UP_S``.
+    :meth:`summary` is the exit line after ``fp-flight fly: ``.
+    """
+
+    def __init__(self, agent: Agent, clock: Clock, limit_s: float) -> None:
+        self.agent = agent
+        self.clock = clock
+        self.limit_ns = int(limit_s * NS_PER_S)
+        self.cause: str | None = None
+        """Why we began to end (None: not yet)."""
+        self.crash: str | None = None
+        """The exception that ended the loop, if one did."""
+        self.pilot_mode: str | None = None
+        """The mode a pilot (or the autopilot itself) took the vehicle into."""
+        self.flew = False
+        self._lost_since: int | None = None
+
+    def tick(self, signal_name: str | None) -> bool:
+        """Note the vehicle's state, begin to end when due; True when the loop is over."""
+        link = self.agent.link
+        st, phase, now = link.state, link.phase, self.clock.now_ns()
+        self.flew = self.flew or not st.landed
+        if phase == Phase.PILOT:
+            self.pilot_mode = self.pilot_mode or st.mode
+        elif phase in (Phase.TAKEOFF, Phase.READY):
+            self.pilot_mode = None  # handed back
+        self._lost_since = (self._lost_since or now) if phase == Phase.LINK_LOST else None
+        if self.cause is None:
+            self.cause = self._reason_to_end(signal_name, now)
+            if self.cause is not None:
+                self.agent.finish()
+        if phase == Phase.DONE:
+            return True
+        if phase == Phase.PILOT:
+            return self.cause is not None or (st.landed and not st.armed)
+        if phase == Phase.LINK_LOST and self.cause is not None:
+            assert self._lost_since is not None
+            return now - self._lost_since > LINK_LOST_GIVE_UP_S * NS_PER_S
+        return False
+
+    def _reason_to_end(self, signal_name: str | None, now: int) -> str | None:
+        st = self.agent.link.state
+        if signal_name is not None:
+            return f"stopped by {signal_name}"
+        if self.agent.status.exploring_done:
+            return "explored everything reachable"
+        if now > self.limit_ns:
+            return "time limit"
+        if self.agent.link.phase == Phase.PREFLIGHT and st.error:
+            return f"could not start ({st.error})"
+        return None
+
+    def summary(self) -> str:
+        """``<why>; <what the vehicle was left doing>``, one line."""
+        link = self.agent.link
+        phase = link.phase
+        if self.crash is not None:
+            why = f"internal error ({self.crash})"
+        elif phase == Phase.PILOT:
+            mode = self.pilot_mode or link.state.mode
+            if mode == link.flavor_control_mode:  # left our control without a mode change
+                why = "the vehicle disarmed in flight"
+                if self.cause is not None:
+                    why = f"{self.cause} after {why}"
+            elif self.cause is None:
+                why = f"pilot took control ({mode})"
+            else:
+                why = f"{self.cause} while the pilot had control ({mode})"
+        elif phase == Phase.LINK_LOST:
+            why = (f"{self.cause}; autopilot link lost for {LINK_LOST_GIVE_UP_S:.0f} s,"
+                   " could not land")
+        else:
+            why = self.cause or "ended"
+        return f"{why}; {vehicle_left(link.state, link.flight.ground_z, self.flew)}"
+
+
+class _StopSignal:
+    """SIGTERM / SIGINT noted (by name) instead of raised; installed before anything opens,
+    so a stop at any time after that ends the flight the same way."""
+
+    def __init__(self) -> None:
+        self.name: str | None = None
+        signal.signal(signal.SIGTERM, self._note)
+        signal.signal(signal.SIGINT, self._note)
+
+    def _note(self, signum: int, _frame: object) -> None:
+        self.name = self.name or signal.Signals(signum).name
+
+
 def fly(args: argparse.Namespace) -> int:
-    """Run the agent until done; exit 0 when it explored everything reachable, else 1."""
+    """Run the agent until done; exit 0 when it explored everything reachable, else 1.
+    The last stderr line says why it ended and what it left the vehicle doing."""
+    stop = _StopSignal()
     mission = load_mission(args.mission, args.overrides)
     if not 0 <= args.id < mission.team.count:
         raise BadInput(f"--id {args.id}: the mission has drones 0..{mission.team.count - 1}")
@@ -56,32 +184,29 @@ def fly(args: argparse.Namespace) -> int:
             raise BadInput(f"--listen {listen[0]}:{listen[1]}: {err.strerror}") from None
         agent.attach_comms(comms)
 
-    stop = {"now": False}
-
-    def _stop(*_: object) -> None:
-        stop["now"] = True
-
-    signal.signal(signal.SIGTERM, _stop)
-    signal.signal(signal.SIGINT, _stop)
+    end = FlyEnding(agent, clock, mission.success.time_limit)
     period = 1.0 / mission.limits.setpoint_rate
-    limit_ns = int(mission.success.time_limit * 1e9)
-    finishing = False
     next_tick = time.monotonic()
+    line = "fp-flight fly: internal error; vehicle state unknown"
     try:
-        while True:
-            agent.step()
-            phase = agent.link.state.phase
-            if not finishing and (stop["now"] or agent.status.exploring_done
-                                  or clock.now_ns() > limit_ns):
-                agent.finish()
-                finishing = True
-            if finishing and phase in ("DONE", "PILOT"):
-                break
-            next_tick += period
-            time.sleep(max(0.0, next_tick - time.monotonic()))
+        try:
+            while True:
+                agent.step()
+                if end.tick(stop.name):
+                    break
+                next_tick += period
+                time.sleep(max(0.0, next_tick - time.monotonic()))
+        except Exception as err:  # noqa: BLE001 - reported in one line, traceback in the log
+            end.crash = f"{type(err).__name__}: {err}"
+            log.text(clock.now_ns(), "error", "fly", traceback.format_exc(), drone=args.id)
+        line = f"fp-flight fly: {end.summary()}"
+        log.text(clock.now_ns(), "error" if end.crash else "info", "fly", line, drone=args.id)
     finally:
-        agent.close()
-        scans.close()
-        transport.close()
-        log.close()
-    return 0 if agent.status.exploring_done else 1
+        try:
+            agent.close()
+            scans.close()
+            transport.close()
+            log.close()
+        finally:
+            print(line, file=sys.stderr)
+    return 0 if agent.status.exploring_done and end.crash is None else 1

@@ -7,17 +7,23 @@ on SIGTERM lands, disarms and exits with its log complete.
 
 from __future__ import annotations
 
+import selectors
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+from fp_flight.agent_cli import LINK_LOST_GIVE_UP_S, FlyEnding, vehicle_left
+from fp_flight.clock import NS_PER_S, ManualClock
 from fp_flight.logging import LogReader
+from fp_flight.vehicle import Phase, VehicleState
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSION = """\
@@ -124,3 +130,242 @@ def test_fly_missing_mission_exits_2_with_one_line(tmp_path: Path) -> None:
     assert p.returncode == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1 and str(missing) in lines[0], err
+
+
+def _serve(mission: Path, mav: int, scan: int) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "emulator.cli", "serve", "--mission", str(mission),
+         "--forest", "sparse", "--base-port", str(mav), "--scan-base-port", str(scan),
+         "--status-interval", "0"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _wait_flying(agent: subprocess.Popen, server: subprocess.Popen, log: Path) -> None:
+    deadline = time.monotonic() + 75.0
+    while time.monotonic() < deadline:
+        time.sleep(1.0)
+        assert agent.poll() is None, agent.communicate()
+        assert server.poll() is None, server.communicate()
+        if log.is_file() and any(s["mode"] == "OFFBOARD" and s["position"][2] > 0.5
+                                 for s in _states(log)):
+            return
+    raise AssertionError("the agent never flew in OFFBOARD above 0.5 m")
+
+
+def _stop_all(*procs: subprocess.Popen) -> None:
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+            try:
+                p.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.communicate()
+
+
+def _exit_line(err: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("fp-flight fly: "), err
+    return lines[0]
+
+
+@pytest.mark.timeout(150)
+def test_fly_sigterm_exit_says_why_and_that_it_landed(tmp_path: Path) -> None:
+    """Issue 16 item 5: the exit line names the reason and what the vehicle was left doing."""
+    mission = tmp_path / "fly-cli.toml"
+    mission.write_text(MISSION)
+    mav, scan = _free_udp_port(), _free_udp_port()
+    server = _serve(mission, mav, scan)
+    agent = _fly("--connect", f"udpin://127.0.0.1:{mav}", "--lidar", f"udp://127.0.0.1:{scan}",
+                 "--id", "0", "--mission", str(mission), "--out", str(tmp_path))
+    try:
+        _wait_flying(agent, server, tmp_path / "fly-cli-uav0.mcap")
+        agent.send_signal(signal.SIGTERM)
+        _, err = agent.communicate(timeout=40)
+    finally:
+        _stop_all(agent, server)
+    assert agent.returncode == 1
+    assert _exit_line(err) == "fp-flight fly: stopped by SIGTERM; landed and disarmed"
+
+
+class _GroundStation:
+    """A MAVLink relay between the emulated PX4 and the agent (as mavlink-router would be),
+    through which a pilot's ground station (system 255) talks to the vehicle too."""
+
+    def __init__(self, vehicle_side: int, agent_port: int) -> None:
+        from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+        self.mavlink = mavlink
+        self.a = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.a.bind(("127.0.0.1", vehicle_side))
+        self.b = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.b.bind(("127.0.0.1", 0))
+        self.agent = ("127.0.0.1", agent_port)
+        self.vehicle: tuple[str, int] | None = None
+        self.gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+        self.parser = mavlink.MAVLink(None)
+        self.modes: list[int] = []  # HEARTBEAT.custom_mode of the vehicle
+        self.acks: list[int] = []  # DO_SET_MODE results to us
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        mav = self.mavlink
+        sel = selectors.DefaultSelector()
+        sel.register(self.a, selectors.EVENT_READ)
+        sel.register(self.b, selectors.EVENT_READ)
+        while not self._stop.is_set():
+            for key, _ in sel.select(timeout=0.1):
+                data, addr = key.fileobj.recvfrom(65536)
+                if key.fileobj is self.b:
+                    if self.vehicle is not None:
+                        self.a.sendto(data, self.vehicle)
+                    continue
+                self.vehicle = addr
+                self.b.sendto(data, self.agent)
+                for m in self.parser.parse_buffer(data) or ():
+                    if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1:
+                        self.modes.append(m.custom_mode)
+                    elif (m.get_type() == "COMMAND_ACK" and m.target_system == 255
+                          and m.command == mav.MAV_CMD_DO_SET_MODE):
+                        self.acks.append(m.result)
+
+    def set_mode(self, main: int, sub: int) -> None:
+        mav = self.mavlink
+        assert self.vehicle is not None
+        msg = self.gcs.command_long_encode(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, 1, main, sub,
+                                           0, 0, 0, 0)
+        self.a.sendto(msg.pack(self.gcs), self.vehicle)
+
+    def wait_mode(self, custom_mode: int, timeout_s: float = 5.0) -> None:
+        n = len(self.modes)
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if custom_mode in self.modes[n:]:
+                return
+            time.sleep(0.1)
+        raise AssertionError(f"vehicle never reported mode {custom_mode:#x}: {self.modes[-3:]}"
+                             f", DO_SET_MODE results {self.acks}")
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.a.close()
+        self.b.close()
+
+
+PX4_LOITER_MODE, PX4_OFFBOARD_MODE = (4 << 16) | (3 << 24), 6 << 16
+
+
+@pytest.mark.timeout(150)
+def test_fly_pilot_hand_back_then_exit_leaves_the_pilot_in_charge(tmp_path: Path) -> None:
+    """Issue 16 item 5: a pilot takes PX4 into AUTO.LOITER and hands OFFBOARD back (the
+    agent kept the offboard signal alive, so PX4 accepts it) and the agent flies on; the
+    pilot takes over again, and on SIGTERM the agent exits saying it left the vehicle armed,
+    airborne, in the pilot's mode."""
+    mission = tmp_path / "fly-cli.toml"
+    mission.write_text(MISSION)
+    mav, agent_port, scan = _free_udp_port(), _free_udp_port(), _free_udp_port()
+    server = _serve(mission, mav, scan)
+    gcs = _GroundStation(mav, agent_port)
+    agent = _fly("--connect", f"udpin://127.0.0.1:{agent_port}", "--lidar",
+                 f"udp://127.0.0.1:{scan}", "--id", "0", "--mission", str(mission),
+                 "--out", str(tmp_path))
+    log = tmp_path / "fly-cli-uav0.mcap"
+    try:
+        _wait_flying(agent, server, log)
+        gcs.set_mode(4, 3)  # AUTO.LOITER
+        gcs.wait_mode(PX4_LOITER_MODE)
+        time.sleep(3.0)  # the pilot flies a while
+        gcs.set_mode(6, 0)  # OFFBOARD handed back
+        gcs.wait_mode(PX4_OFFBOARD_MODE)
+        assert gcs.acks[-1] == 0, gcs.acks  # MAV_RESULT_ACCEPTED
+        time.sleep(3.0)  # the agent flies again
+        assert gcs.modes[-1] == PX4_OFFBOARD_MODE
+        gcs.set_mode(4, 3)
+        gcs.wait_mode(PX4_LOITER_MODE)
+        time.sleep(1.0)
+        agent.send_signal(signal.SIGTERM)
+        _, err = agent.communicate(timeout=40)
+    finally:
+        _stop_all(agent, server)
+        gcs.close()
+    assert agent.returncode == 1
+    line = _exit_line(err)
+    assert line.startswith("fp-flight fly: stopped by SIGTERM while the pilot had control"
+                           " (AUTO.LOITER); vehicle left armed, airborne "), line
+    assert line.endswith(" in AUTO.LOITER"), line
+    ours = [s["in_control"] for s in _states(log)]  # flying on our setpoints
+    runs = [c for i, c in enumerate(ours) if i == 0 or c != ours[i - 1]]
+    assert runs[-4:] == [True, False, True, False], runs
+
+
+class _Link:
+    """What FlyEnding reads of a VehicleLink."""
+
+    def __init__(self, phase: str, mode: str, armed: bool, z: float, connected: bool = True,
+                 error: str | None = None) -> None:
+        self.state = VehicleState(position=np.array([1.0, 2.0, z]), velocity=np.zeros(3),
+                                  yaw_deg=0.0, armed=armed, mode=mode, landed=z < 0.05,
+                                  connected=connected, phase=Phase(phase), system_id=1,
+                                  error=error)
+        self.flight = SimpleNamespace(ground_z=0.0)
+        self.flavor_control_mode = "OFFBOARD"
+
+    @property
+    def phase(self) -> Phase:
+        return self.state.phase
+
+
+def _ending(link: _Link, clock: ManualClock) -> tuple[FlyEnding, list[str]]:
+    finished: list[str] = []
+    agent = SimpleNamespace(link=link, status=SimpleNamespace(exploring_done=False),
+                            finish=lambda: finished.append(link.state.phase))
+    return FlyEnding(agent, clock, 60.0), finished
+
+
+def test_fly_ending_pilot_landed_and_disarmed() -> None:
+    clock = ManualClock()
+    link = _Link("READY", "OFFBOARD", True, 1.5)
+    end, finished = _ending(link, clock)
+    assert not end.tick(None)
+    link.state.phase, link.state.mode = Phase.PILOT, "POSCTL"
+    assert not end.tick(None)  # waiting for a hand-back
+    link.state.position[2], link.state.landed, link.state.armed = 0.0, True, False
+    assert end.tick(None) and not finished  # the pilot stays in charge
+    assert end.summary() == ("pilot took control (POSCTL); vehicle left disarmed, on the "
+                             "ground, in POSCTL")
+
+
+def test_fly_ending_link_lost_while_landing_gives_up() -> None:
+    clock = ManualClock()
+    link = _Link("READY", "OFFBOARD", True, 1.5)
+    end, finished = _ending(link, clock)
+    clock.set(61 * NS_PER_S)
+    link.state.phase, link.state.connected = Phase.LINK_LOST, False
+    assert not end.tick(None) and finished == [Phase.LINK_LOST]
+    clock.advance(int(LINK_LOST_GIVE_UP_S * NS_PER_S))
+    assert not end.tick(None)
+    clock.advance(NS_PER_S)
+    assert end.tick(None)
+    assert end.summary() == ("time limit; autopilot link lost for 30 s, could not land; "
+                             "vehicle last seen armed, airborne 1.5 m above its start, "
+                             "in OFFBOARD")
+
+
+def test_fly_ending_start_refused() -> None:
+    clock = ManualClock()
+    link = _Link("PREFLIGHT", "AUTO.LOITER", False, 0.0,
+                 error="MAV_CMD_COMPONENT_ARM_DISARM failed after 5 tries")
+    end, finished = _ending(link, clock)
+    assert not end.tick(None) and finished
+    link.state.phase = Phase.DONE
+    assert end.tick(None)
+    assert end.summary() == ("could not start (MAV_CMD_COMPONENT_ARM_DISARM failed after 5 "
+                             "tries); never took off; vehicle disarmed on the ground")
+
+
+def test_vehicle_left_no_autopilot() -> None:
+    st = VehicleState(position=np.zeros(3), velocity=np.zeros(3), yaw_deg=0.0)
+    assert vehicle_left(st, 0.0, flew=False) == "no autopilot heard; nothing flown"
