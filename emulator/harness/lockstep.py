@@ -19,7 +19,7 @@ from emulator.autopilot import Vehicle
 from emulator.clock import NS_PER_S, SimClock
 from emulator.harness.progress import Progress
 from emulator.harness.setup import EPOCH_UNIX_S, MissionSetup, setup_mission
-from emulator.harness.summary import MissionSummary, latency_stats, log_truth
+from emulator.harness.summary import MissionSummary, counters_of, latency_stats, log_truth
 from emulator.lidar_service import Sensor, sensor_pose
 from emulator.radio import RadioModel, RadioRelay
 from emulator.world import GroundTruth
@@ -219,6 +219,8 @@ class Lockstep:
             max_accel_cmd=max(s.max_accel_cmd for s in status),
             collisions=crashed, log=str(self.log_path),
             **latency_stats([x for s in status for x in s.fp_latency_ms]),
+            counters=[counters_of(d.id, d.agent.comms, d.scans, d.agent.link, d.vehicle)
+                      for d in self.drones],
         )
 
 
