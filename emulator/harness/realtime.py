@@ -48,7 +48,7 @@ from emulator.autopilot.vehicle import Vehicle
 from emulator.clock import NS_PER_S
 from emulator.harness.progress import Progress
 from emulator.harness.setup import setup_mission
-from emulator.harness.summary import MissionSummary, latency_stats, log_truth
+from emulator.harness.summary import MissionSummary, counters_from_log, latency_stats, log_truth
 from emulator.lidar_service import LidarService, WorldSetup
 from emulator.observed_volume import ObservedVolume, team_coverage
 from fp_flight.logging import LogReader, LogWriter, topics
@@ -331,7 +331,9 @@ def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> Miss
         coverage=outcome.coverage, time_to_target_s=outcome.t_target,
         coverage_curve=outcome.curve,
         path_length_m=emu.path.metres if emu is not None else [0.0] * n,
-        collisions=crashed, log=str(log_path), **_from_agent_logs(agents))
+        collisions=crashed, log=str(log_path), **_from_agent_logs(agents),
+        counters=[counters_from_log(a.id, a.log, emu.vehicles[a.id] if emu else None)
+                  for a in agents])
     summary.write(out_dir)
     return summary
 
