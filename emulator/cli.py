@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from emulator.autopilot.flavors import FLAVORS
 from emulator.errors import UsageError
 
 
@@ -28,7 +29,7 @@ def _parser() -> argparse.ArgumentParser:
                "with a world, an airborne vehicle touching an obstacle crashes (disarms)")
     serve.add_argument("--vehicles", type=int, default=None,
                        help="number of vehicles (default 1, or the mission's team)")
-    serve.add_argument("--flavor", choices=["px4", "ardupilot"], default=None,
+    serve.add_argument("--flavor", choices=sorted(FLAVORS), default=None,
                        help="autopilot flavour (default px4, or the mission's)")
     serve.add_argument("--world", default=None, help="mesh file (PLY/OBJ/STL) of the world")
     serve.add_argument("--forest", choices=["sparse", "mid", "dense", "multi"], default=None,

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-NS_PER_S = 1_000_000_000
+from emulator.clock import NS_PER_S
 
 
 @dataclass(frozen=True)

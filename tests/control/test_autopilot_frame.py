@@ -9,13 +9,14 @@ real trunk: a strike. Converted by :class:`AutopilotFrame` it passes 0.75 m away
 import numpy as np
 import pytest
 
+from fp_flight.clock import NS_PER_S
 from fp_flight.control.autopilot_frame import AutopilotFrame
 from fp_flight.control.limiter import Geofence, SetpointLimiter
 from fp_flight.control.setpoint import Setpoint
 from fp_flight.control.trajectory import Trajectory
 from fp_flight.mission import LimitsConfig
 
-NS = 1_000_000_000
+NS = NS_PER_S
 TICK = NS // 20
 LIMITS = LimitsConfig()
 TRUNK, TRUNK_R, DRONE_R = np.array([5.0, 0.0]), 0.3, 0.25
