@@ -57,3 +57,28 @@ def test_a_forged_datagram_is_counted_by_reason_in_both_summaries(tmp_path: Path
     assert "Drops by reason" in html
     assert ("<tr><td>uav0</td><td>unauthenticated</td><td>bad_hmac</td><td>1</td></tr>"
             in html)
+
+
+def test_realtime_counters_come_from_the_last_comms_record_of_each_link(tmp_path: Path
+                                                                         ) -> None:
+    from emulator.harness.summary import counters_from_log
+    from fp_flight.logging import LogWriter, messages
+
+    log = tmp_path / "uav1.mcap"
+    with LogWriter(log) as w:
+        for k, reason in enumerate(["", "too_old=2", "bad_length=1 too_old=3"]):
+            w.message("/uav1/comms", k * 10**9, messages.comms_link(
+                "uav0", bytes_tx=100 * k, bytes_rx=90 * k, packets_tx=k, packets_rx=k,
+                dropped=sum(int(r.split("=")[1]) for r in reason.split()), reason=reason))
+        w.message("/uav1/comms", 10**9, messages.comms_link(
+            "unauthenticated", 0, 0, 0, 0, dropped=5, reason="bad_hmac=5"))
+        w.message("/uav1/comms", 2 * 10**9, {"peer": "uav2", "bytes_tx": "garbage"})
+    c = counters_from_log(1, log, None)
+    assert c.drone == 1 and set(c.links) == {"uav0", "unauthenticated"}
+    assert c.links["uav0"].dropped == {"bad_length": 1, "too_old": 3}
+    assert (c.links["uav0"].packets_tx, c.links["uav0"].bytes_rx) == (2, 180)
+    assert c.links["unauthenticated"].dropped == {"bad_hmac": 5}
+    assert c.scan_dropped is None and c.mavlink_dropped is None
+    (tmp_path / "junk.mcap").write_bytes(b"not a log")
+    for other in ("none.mcap", "junk.mcap"):          # missing or not MCAP: no links known
+        assert counters_from_log(1, tmp_path / other, None).links == {}
