@@ -11,10 +11,13 @@ Implementations:
   the docstring of ``emulator/sensors/stream.py`` (36-byte header: magic ``FPSC``,
   version 1, drone id, sequence, chunk index/count, stamp_ns, point count, first point,
   CRC-32; then x, y, z, t float32 per point). Drone ``i``'s scans arrive on port
-  ``7400 + i``. This module re-implements the decoder from that spec; it does not
-  import the emulator. A background thread drains the socket (4 MiB receive buffer),
-  so bursts of a 20,000-point scan (6 datagrams of 60 kB) are not lost while the agent
-  is busy; reassembled scans queue (bounded) until ``poll()``.
+  ``7400 + i``. :class:`~fp_flight.perception.scan_assembler.ScanAssembler`
+  re-implements the decoder from that spec (it does not import the emulator) and
+  follows one stream per drone: a forged scan far off the stream's sequence is an
+  outlier, a restarted sender is followed after a few scans (``resyncs``). A
+  background thread drains the socket (4 MiB receive buffer), so bursts of a
+  20,000-point scan (6 datagrams of 60 kB) are not lost while the agent is busy;
+  reassembled scans queue (bounded) until ``poll()``.
 - :class:`QueueScanSource`: in-process; the lockstep harness ``push``-es ``Scan`` objects.
 - :class:`McapScanSource` (``mcap://PATH?drone=I``): replays ``/uav{I}/scan`` messages
   (``foxglove.PointCloud`` JSON, frame ``uav{I}/lidar``, packed float32 fields x, y, z,
@@ -39,12 +42,10 @@ import binascii
 import collections
 import json
 import socket
-import struct
 import threading
-import zlib
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 from urllib.parse import parse_qs, urlparse
 
@@ -54,62 +55,10 @@ from mcap.reader import NonSeekingReader
 from fp_flight.clock import Clock
 from fp_flight.errors import BadInput
 from fp_flight.perception.scan import Scan
+from fp_flight.perception.scan_assembler import ScanAssembler, ScanSourceStats, finite_scan
 
-MAGIC = b"FPSC"
-VERSION = 1
-SCAN_PORT_BASE = 7400
-_HEADER = struct.Struct("<4sBBHIHHqIII")
-_POINT = 16
-_MAX_POINTS = 1 << 24
 _FLOAT32 = 7
 _FLOAT64 = 8
-
-
-@dataclass
-class ScanSourceStats:
-    """Counters of a source. ``scans``: delivered; ``datagrams``: received (UDP);
-    the rest are dropped: ``corrupt`` (bad CRC, sizes, inconsistent chunks, undecodable
-    log messages), ``foreign`` (not this format or another drone), ``duplicate``,
-    ``late`` (chunks of a scan already delivered or given up), ``incomplete`` (scans
-    given up with chunks missing), ``overflow`` (scans dropped because the queue was
-    full), ``nonfinite_points`` (NaN/inf points removed from delivered scans)."""
-
-    scans: int = 0
-    datagrams: int = 0
-    corrupt: int = 0
-    foreign: int = 0
-    duplicate: int = 0
-    late: int = 0
-    incomplete: int = 0
-    overflow: int = 0
-    nonfinite_points: int = 0
-
-    @property
-    def dropped(self) -> int:
-        """Datagrams/messages/scans dropped for any reason (not counting NaN points)."""
-        return (
-            self.corrupt
-            + self.foreign
-            + self.duplicate
-            + self.late
-            + self.incomplete
-            + self.overflow
-        )
-
-
-def _finite_scan(stats: ScanSourceStats, stamp_ns: int, xyzt: np.ndarray, drone: int) -> Scan:
-    """A Scan from (N, 4) x, y, z, t float32, non-finite rows removed and counted."""
-    ok = np.isfinite(xyzt).all(axis=1)
-    bad = int(ok.size - np.count_nonzero(ok))
-    if bad:
-        stats.nonfinite_points += bad
-        xyzt = xyzt[ok]
-    return Scan(
-        stamp_ns=int(stamp_ns),
-        points=np.ascontiguousarray(xyzt[:, :3], dtype=np.float32),
-        times=np.ascontiguousarray(xyzt[:, 3], dtype=np.float32),
-        sensor_id=int(drone),
-    )
 
 
 class ScanSource(ABC):
@@ -170,120 +119,6 @@ class QueueScanSource(ScanSource):
         out = list(self._queue)
         self._queue.clear()
         return out
-
-
-@dataclass
-class _Partial:
-    count: int
-    stamp_ns: int
-    total: int
-    chunks: dict[int, tuple[int, bytes]] = field(default_factory=dict)
-
-
-class ScanAssembler:
-    """Reassembles scans from datagrams of the UDP format (module doc), counting every
-    drop in ``stats``; ``drone`` (if not None) is the only drone id accepted."""
-
-    def __init__(
-        self, stats: ScanSourceStats, drone: int | None = None, max_pending: int = 4
-    ) -> None:
-        self.stats = stats
-        self.drone = drone
-        self.max_pending = max_pending
-        self._pending: dict[tuple[int, int], _Partial] = {}
-        self._newest: dict[int, int] = {}  # drone -> newest sequence delivered or dropped
-
-    def _behind(self, drone: int, seq: int) -> int | None:
-        """How many sequence numbers ``seq`` lies behind the newest settled scan of
-        ``drone`` (modulo 2^32), or None before the first one."""
-        newest = self._newest.get(drone)
-        return None if newest is None else (newest - seq) & 0xFFFFFFFF
-
-    def _settle(self, drone: int, seq: int) -> None:
-        """``seq`` of ``drone`` is done: give up older partial scans of that drone."""
-        self._newest[drone] = seq
-        for key in [k for k in self._pending if k[0] == drone]:
-            if 0 < (seq - key[1]) & 0xFFFFFFFF < 1 << 31:
-                self._pending.pop(key)
-                self.stats.incomplete += 1
-
-    def feed(self, data: bytes) -> Scan | None:
-        """One datagram in; a completed scan out (or None)."""
-        self.stats.datagrams += 1
-        if len(data) < _HEADER.size or data[:4] != MAGIC:
-            self.stats.foreign += 1
-            return None
-        magic, version, _flags, drone, seq, index, count, stamp, total, first, crc = (
-            _HEADER.unpack_from(data)
-        )
-        if version != VERSION or (self.drone is not None and drone != self.drone):
-            self.stats.foreign += 1
-            return None
-        body = data[_HEADER.size :]
-        head0 = _HEADER.pack(
-            magic, version, _flags, drone, seq, index, count, stamp, total, first, 0
-        )
-        n = len(body) // _POINT
-        if (
-            len(body) % _POINT
-            or zlib.crc32(body, zlib.crc32(head0)) != crc
-            or count < 1
-            or index >= count
-            or total > _MAX_POINTS
-            or first + n > total
-        ):
-            self.stats.corrupt += 1
-            return None
-        behind = self._behind(drone, seq)
-        if behind is not None and behind < 1 << 16:
-            self.stats.late += 1
-            return None
-        if behind is not None and behind < 1 << 31:  # far behind: the sender restarted
-            self._newest.pop(drone)
-        key = (drone, seq)
-        part = self._pending.get(key)
-        if part is None:
-            part = self._pending[key] = _Partial(count, stamp, total)
-            self._evict(drone, seq)
-        elif (part.count, part.stamp_ns, part.total) != (count, stamp, total):
-            self.stats.corrupt += 1
-            return None
-        if index in part.chunks:
-            self.stats.duplicate += 1
-            return None
-        part.chunks[index] = (first, body)
-        if len(part.chunks) < count:
-            return None
-        del self._pending[key]
-        firsts = sorted(part.chunks.values())
-        pos = 0
-        for f, b in firsts:
-            if f != pos:
-                break
-            pos += len(b) // _POINT
-        if pos != total:
-            self.stats.corrupt += 1
-            self._settle(drone, seq)
-            return None
-        self._settle(drone, seq)
-        raw = b"".join(b for _, b in firsts)
-        xyzt = np.frombuffer(raw, dtype="<f4").reshape(-1, 4)
-        self.stats.scans += 1
-        return _finite_scan(self.stats, stamp, xyzt, drone)
-
-    def _evict(self, drone: int, seq: int) -> None:
-        """Keep at most ``max_pending`` partial scans of ``drone``; drop the oldest."""
-        keys = [k for k in self._pending if k[0] == drone]
-        while len(keys) > self.max_pending:
-            oldest = max(keys, key=lambda k: (seq - k[1]) & 0xFFFFFFFF)
-            self._pending.pop(oldest)
-            keys.remove(oldest)
-            self.stats.incomplete += 1
-
-    def flush(self) -> None:
-        """Give up every partial scan (on close)."""
-        self.stats.incomplete += len(self._pending)
-        self._pending.clear()
 
 
 def _parse_hostport(url: str) -> tuple[str, int]:
@@ -419,7 +254,7 @@ class McapScanSource(ScanSource):
                     continue
                 with self._lock:
                     self._stats.scans += 1
-                    scan = _finite_scan(self._stats, stamp, xyzt, self.drone)
+                    scan = finite_scan(self._stats, stamp, xyzt, self.drone)
                 yield scan
         except Exception:  # noqa: BLE001 - any reader failure is a broken log, not a crash
             with self._lock:

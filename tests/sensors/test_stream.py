@@ -18,13 +18,8 @@ from emulator.sensors.stream import HEADER, ScanSender, encode_scan, scan_port
 from emulator.world import make_hall
 from fp_flight.errors import BadInput
 from fp_flight.perception.scan import Scan
-from fp_flight.perception.scan_source import (
-    QueueScanSource,
-    ScanAssembler,
-    ScanSourceStats,
-    UdpScanSource,
-    open_scan_source,
-)
+from fp_flight.perception.scan_assembler import ScanAssembler, ScanSourceStats
+from fp_flight.perception.scan_source import QueueScanSource, UdpScanSource, open_scan_source
 
 
 def _scan(n: int = 20_000, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -155,17 +150,30 @@ def test_nan_points_are_removed_and_counted() -> None:
     assert stats.nonfinite_points == 3
 
 
-def test_sender_restart_and_pending_limit() -> None:
+def test_sender_restart_is_followed_after_a_few_scans_and_pending_limit() -> None:
     stats = ScanSourceStats()
     asm = ScanAssembler(stats, max_pending=2)
     pts, times = _scan(300)
-    assert len(_feed_all(asm, encode_scan(pts, times, 1, seq=100_000))) == 1
-    assert len(_feed_all(asm, encode_scan(pts, times, 2, seq=0))) == 1  # restarted sender
-    for seq in (1, 2, 3):  # three partial scans, two may wait
-        asm.feed(encode_scan(pts, times, 3, seq=seq, max_datagram=1000)[0])
+    t = 0.0
+    for k in range(5):  # a stream at 10 Hz ...
+        t += 0.1
+        (scan,) = _feed_all_at(asm, encode_scan(pts, times, k, seq=100_000 + k), t)
+    t += 1.0  # ... stops; the sender restarts from seq 0 (its stamps start anew, too)
+    got = []
+    for k in range(5):
+        t += 0.1
+        got += _feed_all_at(asm, encode_scan(pts, times, 7 + k, seq=k), t)
+    assert [s.stamp_ns for s in got] == [9, 10, 11]  # followed from its third scan
+    assert stats.resyncs == 1 and stats.outliers == 2
+    for seq in (5, 6, 7):  # three partial scans, two may wait
+        asm.feed(encode_scan(pts, times, 20 + seq, seq=seq, max_datagram=1000)[0], t)
     assert stats.incomplete == 1
     asm.flush()
     assert stats.incomplete == 3
+
+
+def _feed_all_at(asm: ScanAssembler, grams: list[bytes], now_s: float) -> list[Scan]:
+    return [s for g in grams if (s := asm.feed(g, now_s)) is not None]
 
 
 @settings(max_examples=300, deadline=None)
@@ -204,7 +212,7 @@ def test_open_scan_source_urls() -> None:
 
 
 def test_struct_layout_matches_the_receiver() -> None:
-    from fp_flight.perception import scan_source
+    from fp_flight.perception import scan_assembler
 
-    assert scan_source._HEADER.format == HEADER.format
+    assert scan_assembler.HEADER.format == HEADER.format
     assert struct.calcsize(HEADER.format) == 36
