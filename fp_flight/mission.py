@@ -264,6 +264,21 @@ class SuccessConfig(_Section):
     time_limit: float = Field(1200.0, gt=0, le=86_400, description="s (at most a day)")
 
 
+class WatchdogConfig(_Section):
+    """The scan watchdog of every agent: a dead sensor, a cut cable or a forged stream must
+    not leave a drone flying blind on a frozen map. No valid scan (one the odometry
+    registered) for ``scan_timeout_s`` while flying under the agent's control -> hold
+    position (braking within the limits) and warn; scans back -> explore on; still none
+    ``land_after_s`` after the hold began -> ``action``: ``land`` (the autopilot's land
+    mode), ``rtl`` (its return to launch) or ``hold`` (hold on, explore on if scans
+    return). ``scan_timeout_s`` must span at least two scan periods (2 / sensor.rate)."""
+
+    scan_timeout_s: float = Field(1.0, gt=0, le=60, description="s without a valid scan")
+    land_after_s: float = Field(10.0, ge=0, le=3600, description="s of holding before "
+                                "``action``")
+    action: Literal["land", "hold", "rtl"] = "land"
+
+
 class Mission(_Section):
     """One run: everything an emulator mission or a flight needs to know."""
 
@@ -279,7 +294,15 @@ class Mission(_Section):
     radio: RadioConfig = RadioConfig()
     logging: LoggingConfig = LoggingConfig()
     success: SuccessConfig = SuccessConfig()
+    watchdog: WatchdogConfig = WatchdogConfig()
     source: Annotated[str | None, Field(exclude=True)] = None
+
+    @model_validator(mode="after")
+    def _check(self) -> Mission:
+        if self.watchdog.scan_timeout_s < 2.0 / self.sensor.rate:
+            raise ValueError(f"watchdog.scan_timeout_s must span at least two scan periods "
+                             f"(2 / sensor.rate = {2.0 / self.sensor.rate:g} s)")
+        return self
 
     def to_toml_dict(self) -> dict[str, Any]:
         """The mission as plain data (for the log's metadata and summaries)."""
