@@ -91,7 +91,8 @@ class Limits:
 class Drone:
     """Everything the log says about one drone. ``*_t``: (N,) seconds. ``comms``: per
     link, its ``/comms`` records (t, bytes tx, bytes rx, packets tx, packets rx, dropped);
-    ``comms_drops``: per link, the drops by reason of its last record."""
+    ``comms_drops``: per link, the drops by reason of its last record. Links of a peer's
+    address folded into its label once heard (:func:`adopted`) are left out."""
 
     index: int
     pose_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -305,6 +306,10 @@ def load_flight(path: str | Path) -> Flight:
     for (i, peer), (_t, reasons) in drops.items():
         if i in drones:
             drones[i].comms_drops[peer] = reasons
+    for d in drones.values():
+        for peer in adopted({p: a[-1, 0] for p, a in d.comms.items() if len(a)}):
+            del d.comms[peer]
+            d.comms_drops.pop(peer, None)
     for i, n in scans.items():
         drones[i].scans = n
     ct, team, per = _coverage(cov_rows, len(indices))
@@ -319,11 +324,20 @@ LINK_COUNTS = ("packets_tx", "packets_rx", "bytes_tx", "bytes_rx")
 """The cumulative counters of a ``/uav{i}/comms`` record besides its drops."""
 
 
+def adopted(last_t: dict[str, float]) -> set[str]:
+    """The links, of one drone's ``/comms`` records (link label -> time of its last
+    record), kept under a peer's address until the peer was heard and then folded into
+    its ``uav{j}`` label (``LinkCounters.adopt``): address labels (``host:port``) that
+    the drone's last records no longer list."""
+    latest = max(last_t.values(), default=0.0)
+    return {peer for peer, t in last_t.items() if ":" in peer and t < latest}
+
+
 def last_comms(path: str | Path, drone: int) -> dict[str, dict[str, Any]]:
     """The last ``/uav{drone}/comms`` record of each link in the log at ``path`` (records
-    that do not parse are skipped): peer label -> :data:`LINK_COUNTS` and ``dropped``
-    (counts by reason). Raises ``BadInput`` if it is not MCAP."""
-    out: dict[str, tuple[int, dict[str, Any]]] = {}
+    that do not parse and :func:`adopted` links are left out): peer label ->
+    :data:`LINK_COUNTS` and ``dropped`` (counts by reason). ``BadInput`` if not MCAP."""
+    out: dict[str, tuple[float, dict[str, Any]]] = {}
     for m in LogReader(path).messages({topics.uav(drone, "comms")}):
         try:
             msg = m.json()
@@ -334,7 +348,8 @@ def last_comms(path: str | Path, drone: int) -> dict[str, dict[str, Any]]:
             continue
         if peer not in out or m.log_time_ns >= out[peer][0]:
             out[peer] = (m.log_time_ns, rec)
-    return {peer: rec for peer, (_t, rec) in sorted(out.items())}
+    gone = adopted({peer: t for peer, (t, _rec) in out.items()})
+    return {peer: rec for peer, (_t, rec) in sorted(out.items()) if peer not in gone}
 
 
 def _grid_occupied(message: dict[str, Any]) -> np.ndarray:
