@@ -166,8 +166,10 @@ def text_summary(s: dict[str, Any]) -> str:
                  f"overlaps {s['overlaps']}; path {s['path_length_total_m']} m; "
                  f"min separation {s['min_separation_m']} m")
     for p in s["per_drone"]:
+        drops = ", ".join(f"{peer} {k}={n}" for peer, c in p["comms"].items()
+                          for k, n in c["drop_reasons"].items())
         lines.append(f"  uav{p['drone']}: path {p['path_length_m']} m, max speed "
                      f"{p['max_speed']} m/s, FP latency median {p['fp_latency_ms_median']} ms"
                      + (f", drift {p['drift_final_m']} m" if p["drift_final_m"] is not None
-                        else ""))
+                        else "") + (f"; link drops: {drops}" if drops else ""))
     return "\n".join(lines)
