@@ -48,11 +48,13 @@ def test_a_forged_datagram_is_counted_by_reason_in_both_summaries(tmp_path: Path
                           str(tmp_path / "hostile.mcap"), "--out", str(tmp_path / "r")],
                          capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert res.returncode == 0, res.stderr
+    assert "link drops: unauthenticated bad_hmac=1" in res.stdout
     flight = json.loads((tmp_path / "r" / "summary.json").read_text())["flights"][0]
     comms = {p["drone"]: p["comms"] for p in flight["per_drone"]}
     assert comms[0]["unauthenticated"]["drop_reasons"] == {"bad_hmac": 1}
     assert comms[0]["uav1"]["drop_reasons"] == {}
     assert "unauthenticated" not in comms[1]
+    assert set(comms[0]) == {"uav1", "unauthenticated"}     # not the address uav1 had first
     html = (tmp_path / "r" / "report.html").read_text()
     assert "Drops by reason" in html
     assert ("<tr><td>uav0</td><td>unauthenticated</td><td>bad_hmac</td><td>1</td></tr>"
@@ -65,7 +67,8 @@ def test_realtime_counters_come_from_the_last_comms_record_of_each_link(tmp_path
     from fp_flight.logging import LogWriter, messages
 
     log = tmp_path / "uav1.mcap"
-    with LogWriter(log) as w:
+    with LogWriter(log) as w:   # uav0 was first known by its address, then folded into uav0
+        w.message("/uav1/comms", 0, messages.comms_link("127.0.0.1:7001", 50, 0, 1, 0, 0))
         for k, reason in enumerate(["", "too_old=2", "bad_length=1 too_old=3"]):
             w.message("/uav1/comms", k * 10**9, messages.comms_link(
                 "uav0", bytes_tx=100 * k, bytes_rx=90 * k, packets_tx=k, packets_rx=k,
