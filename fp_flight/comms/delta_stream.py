@@ -103,6 +103,12 @@ class DeltaStream:
                     partial[sender] = (blob, cut.n_parts, frozenset(cut.done))
         return partial
 
+    def forget(self, sender: int) -> None:
+        """Drop the parts received of ``sender``'s cuts (it restarted: its blob ids and
+        versions start again)."""
+        for key in [k for k in self._cuts if k[0] == sender]:
+            del self._cuts[key]
+
     def expire(self, now: int) -> None:
         """Forget cuts first heard more than ``cut_keep_s`` ago."""
         limit = int(self.config.cut_keep_s * NS_PER_S)

@@ -1,5 +1,5 @@
-"""One drone's UDP socket on the team link: sealing what it sends with the team key and a
-sequence number, and letting through only authentic, fresh, new datagrams.
+"""One drone's UDP socket on the team link: sealing what it sends with the team key, its
+boot and a sequence number, and letting through only authentic, fresh, new datagrams.
 
 The socket is non-blocking and never raises on traffic: refused sends are counted as
 ``tx_error``, rejected datagrams by :class:`~fp_flight.comms.wire.DropReason`, both in the
@@ -9,6 +9,7 @@ drone's mission clock (ns since mission start); it stamps every datagram sent.
 
 from __future__ import annotations
 
+import secrets
 import socket
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
@@ -38,7 +39,9 @@ class Endpoint:
         self._stats = stats
         self._label_of = label_of
         self._max_rx = config.max_rx_per_poll
-        self._guard = ReplayGuard(config.replay_window, config.max_age_s)
+        self._guard = ReplayGuard(config.replay_window, config.max_age_s, config.lost_after_s)
+        self.boot = secrets.randbits(32)
+        """This link's boot id (random, sent in every datagram: a restart has a new one)."""
         self.seq = 0
         """Sequence number of the last datagram sent (the first is 1)."""
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -64,7 +67,7 @@ class Endpoint:
         """Seal once (one sequence number) and send to every address of ``addrs`` (no
         budget); socket refusals are counted, never raised."""
         self.seq += 1
-        data = seal(self._key, type_, self.id, self.seq, now, payload)
+        data = seal(self._key, type_, self.id, self.seq, now, payload, boot=self.boot)
         for addr in addrs:
             link = self._stats.link(self._label_of(addr))
             try:

@@ -3,7 +3,10 @@ alive (heard within ``lost_after_s``), and how far each side has merged the othe
 
 Peers are listed either by address only (their ids are learned from authenticated
 datagrams: a peer's deltas go to the listed address its datagrams come from) or as
-``{id: address}`` (fixed). Time: ns of this drone's mission clock.
+``{id: address}`` (fixed). A peer heard with a new boot id (its process restarted, see
+:mod:`~fp_flight.comms.replay`) starts afresh: its target is forgotten, and both map
+streams restart from version 0 (it has none of our map; its new map versions count from
+the start). Time: ns of this drone's mission clock.
 """
 
 from __future__ import annotations
@@ -24,10 +27,12 @@ class PeerState:
     """What this drone knows of peer ``id``. ``acked``: version of OUR map the peer has
     merged; ``have``: version of THEIR map we have merged (sent back in our status).
     The ``cut_*`` fields, ``resends``, ``next_cut_ns`` and ``queue`` (chunks waiting to
-    go) are the map-delta stream to this peer (:mod:`fp_flight.comms.delta_stream`)."""
+    go) are the map-delta stream to this peer (:mod:`fp_flight.comms.delta_stream`);
+    ``boot`` the peer's boot id last heard."""
 
     id: int
     address: Address | None
+    boot: int | None = None
     last_heard_ns: int | None = None
     alive: bool = False
     status: PeerStatus | None = None
@@ -57,6 +62,15 @@ class PeerState:
         self.queue.clear()
         self.cut_parts = []
         self.cut_drained_ns = None
+
+    def restart(self, boot: int) -> None:
+        """The peer's process restarted (new ``boot``): lost, and nothing merged either
+        way (see the module docstring)."""
+        self.lose()
+        self.boot = boot
+        self.target = None
+        self.acked = self.have = self.cut_version = 0
+        self.next_cut_ns = 0
 
 
 class Roster:
@@ -96,14 +110,19 @@ class Roster:
                 return peer_label(p.id)
         return f"{addr[0]}:{addr[1]}"
 
-    def heard(self, sender: int, addr: Address, now: int, out: list[PeerMessage]
-              ) -> PeerState:
-        """Peer ``sender`` was heard from ``addr``: learn its address (if listed and not
-        fixed; the counters kept under the address move to the peer), report it JOINED or
-        BACK in ``out`` if it was not alive."""
+    def heard(self, sender: int, boot: int, addr: Address, now: int, out: list[PeerMessage]
+              ) -> tuple[PeerState, bool]:
+        """Peer ``sender`` (boot id ``boot``) was heard from ``addr``: learn its address (if
+        listed and not fixed; the counters kept under the address move to the peer),
+        report it JOINED or BACK in ``out`` if it was not alive. Returns the peer and
+        whether it restarted (a new boot: :meth:`PeerState.restart`)."""
         peer = self.peers.get(sender)
         if peer is None:
             peer = self.peers[sender] = PeerState(id=sender, address=None)
+        restarted = peer.boot is not None and peer.boot != boot
+        if restarted:
+            peer.restart(boot)
+        peer.boot = boot
         if not self.fixed and peer.address != addr and addr in self.addresses:
             peer.address = addr
             self._stats.adopt(f"{addr[0]}:{addr[1]}", peer_label(sender))
@@ -112,7 +131,7 @@ class Roster:
             out.append(PeerMessage(sender=sender, kind=kind, stamp_ns=now, received_ns=now))
             peer.alive = True
         peer.last_heard_ns = now
-        return peer
+        return peer, restarted
 
     def check_liveness(self, now: int, lost_after_ns: int, out: list[PeerMessage]) -> None:
         """Report LOST in ``out`` the alive peers not heard for ``lost_after_ns``."""

@@ -41,6 +41,7 @@ from fp_flight.comms.config import CommsConfig
 from fp_flight.comms.delta_stream import DeltaStream
 from fp_flight.comms.endpoint import Address, Endpoint
 from fp_flight.comms.events import PeerKind, PeerMessage
+from fp_flight.comms.keys import check_team_key
 from fp_flight.comms.payloads import (
     BlobKind,
     PeerStatus,
@@ -55,7 +56,7 @@ from fp_flight.comms.payloads import (
 )
 from fp_flight.comms.peers import PeerState, Roster
 from fp_flight.comms.stats import LinkCounters, PeerLinkStats, peer_label
-from fp_flight.comms.wire import OVERHEAD, Datagram, DropReason, MsgType, team_key_bytes
+from fp_flight.comms.wire import OVERHEAD, Datagram, DropReason, MsgType
 from fp_flight.fp.merge import ViewpointSet
 from fp_flight.perception.voxel_map import VoxelMap
 
@@ -64,12 +65,13 @@ class TeamComms:
     """See the module docstring. ``peers``: addresses to send to, either a list (peer ids
     are learned from authenticated datagrams: a peer's deltas go to the listed address its
     datagrams come from) or ``{id: address}``. ``map``: the drone's map (own layer id =
-    ``drone_id``); None exchanges status, targets and viewpoints only."""
+    ``drone_id``); None exchanges status, targets and viewpoints only. ``team_key``: at
+    least 16 bytes (:func:`~fp_flight.comms.keys.check_team_key`; no default)."""
 
     def __init__(
         self,
         drone_id: int,
-        team_key: bytes | str,
+        team_key: bytes,
         listen: Address,
         peers: Sequence[Address] | Mapping[int, Address],
         clock: Clock,
@@ -83,7 +85,7 @@ class TeamComms:
         self.map = map
         if map is not None and map.source_id != self.id:
             raise ValueError(f"map source_id {map.source_id} != drone_id {self.id}")
-        key = team_key_bytes(team_key)
+        key = check_team_key(team_key)
         self._stats = LinkCounters()
         self._roster = Roster(self.id, peers, self._stats)
         self.peers: dict[int, PeerState] = self._roster.peers
@@ -166,7 +168,9 @@ class TeamComms:
         now = self.clock.now_ns()
         out: list[PeerMessage] = []
         for d, addr in self.endpoint.receive(now):
-            peer = self._roster.heard(d.sender, addr, now, out)
+            peer, restarted = self._roster.heard(d.sender, d.boot, addr, now, out)
+            if restarted and self._deltas is not None:
+                self._deltas.forget(peer.id)
             try:
                 self._dispatch(peer, d, now, out)
             except (ValueError, struct.error):

@@ -2,12 +2,14 @@
 
 Layout (little endian)::
 
-    b"FPCM" | u8 version | u8 type | u16 sender | u64 sequence | i64 stamp_ns | u32 length
-    | payload (length bytes) | tag = HMAC-SHA256(team key, header + payload)[:16]
+    b"FPCM" | u8 version | u8 type | u16 sender | u32 boot | u64 sequence | i64 stamp_ns
+    | u32 length | payload (length bytes) | tag = HMAC-SHA256(team key, header + payload)[:16]
 
 The tag is HMAC-SHA256 truncated to its first 16 bytes (128 bits; RFC 2104 section 5
-allows truncation to no less than half the output). ``stamp_ns`` is the sender's mission
-clock (ns since mission start), ``sequence`` counts the sender's datagrams from 1.
+allows truncation to no less than half the output). ``boot`` is drawn at random when the
+sender's link opens (one per life of the process: a restarted drone has a new one),
+``sequence`` counts the sender's datagrams of that boot from 1 (a valid one is at most
+:data:`MAX_SEQ`), ``stamp_ns`` is the sender's mission clock (ns since its start).
 :func:`open_datagram` never raises: it returns the parsed :class:`Datagram` or a
 :class:`DropReason` saying why the bytes were rejected.
 """
@@ -20,11 +22,14 @@ import struct
 from dataclasses import dataclass
 
 MAGIC = b"FPCM"
-WIRE_VERSION = 1
+WIRE_VERSION = 2
 TAG_BYTES = 16
-HEADER = struct.Struct("<4sBBHQqI")
+HEADER = struct.Struct("<4sBBHIQqI")
 OVERHEAD = HEADER.size + TAG_BYTES
-"""Bytes every datagram adds to its payload (28-byte header + 16-byte tag)."""
+"""Bytes every datagram adds to its payload (32-byte header + 16-byte tag)."""
+MAX_SEQ = 2**63 - 1
+"""Largest valid sequence number: a sender counts from 1 and never gets near it (2**63
+datagrams at a million a second take 292,000 years); 0 and larger ones are ``bad_seq``."""
 
 
 class MsgType(enum.IntEnum):
@@ -45,8 +50,12 @@ class DropReason(enum.Enum):
     BAD_HMAC = "bad_hmac"  # forged, corrupt, or from outside the team (other key)
     BAD_TYPE = "bad_type"  # authenticated but of an unknown type
     SELF = "self"  # our own sender id (a loop, or a spoof with our key)
+    BAD_SEQ = "bad_seq"  # sequence number 0 or above MAX_SEQ
+    SEQ_JUMP = "seq_jump"  # sequence further ahead than the sender can have sent
     REPLAY = "replay"  # sequence already seen or older than the window
-    TOO_OLD = "too_old"  # stamp older than max_age (or further in the future)
+    TOO_OLD = "too_old"  # stamp older than max_age
+    BAD_STAMP = "bad_stamp"  # stamp further ahead than the sender's clock can be
+    RESTART = "restart"  # a new boot of a sender whose current one still talks
     BAD_PAYLOAD = "bad_payload"  # authenticated but the payload does not parse
     BAD_DELTA = "bad_delta"  # reassembled map delta invalid or of another voxel size
     INCOMPLETE = "incomplete"  # chunks of a blob that never all arrived (counted per blob)
@@ -58,17 +67,10 @@ class Datagram:
 
     type: MsgType
     sender: int
+    boot: int
     seq: int
     stamp_ns: int
     payload: bytes
-
-
-def team_key_bytes(team_key: bytes | str) -> bytes:
-    """The HMAC key: the bytes given, or the UTF-8 of a string. Empty keys are refused."""
-    key = team_key.encode() if isinstance(team_key, str) else bytes(team_key)
-    if not key:
-        raise ValueError("team_key must not be empty")
-    return key
 
 
 def _tag(key: bytes, body: bytes) -> bytes:
@@ -76,10 +78,12 @@ def _tag(key: bytes, body: bytes) -> bytes:
     return hmac.digest(key, body, "sha256")[:TAG_BYTES]
 
 
-def seal(key: bytes, type_: int, sender: int, seq: int, stamp_ns: int, payload: bytes) -> bytes:
-    """Header + payload + truncated HMAC tag."""
-    head = HEADER.pack(MAGIC, WIRE_VERSION, int(type_), int(sender), int(seq), int(stamp_ns),
-                       len(payload))
+def seal(key: bytes, type_: int, sender: int, seq: int, stamp_ns: int, payload: bytes,
+         boot: int = 0) -> bytes:
+    """Header + payload + truncated HMAC tag (``boot``: the sender's, see the module
+    docstring)."""
+    head = HEADER.pack(MAGIC, WIRE_VERSION, int(type_), int(sender), int(boot), int(seq),
+                       int(stamp_ns), len(payload))
     body = head + payload
     return body + _tag(key, body)
 
@@ -88,7 +92,7 @@ def open_datagram(key: bytes, data: bytes) -> Datagram | DropReason:
     """Check and parse ``data``; never raises."""
     if len(data) < OVERHEAD:
         return DropReason.SHORT
-    magic, version, type_, sender, seq, stamp, length = HEADER.unpack_from(data)
+    magic, version, type_, sender, boot, seq, stamp, length = HEADER.unpack_from(data)
     if magic != MAGIC:
         return DropReason.BAD_MAGIC
     if version != WIRE_VERSION:
@@ -103,6 +107,6 @@ def open_datagram(key: bytes, data: bytes) -> Datagram | DropReason:
         mtype = MsgType(type_)
     except ValueError:
         return DropReason.BAD_TYPE
-    return Datagram(type=mtype, sender=sender, seq=seq, stamp_ns=stamp,
+    return Datagram(type=mtype, sender=sender, boot=boot, seq=seq, stamp_ns=stamp,
                     payload=bytes(data[HEADER.size:-TAG_BYTES]))
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fp_flight.clock import ManualClock
-from fp_flight.comms import TeamComms
+from fp_flight.comms import TeamComms, seal
 from fp_flight.perception.voxel_map import VoxelMap
 
 KEY = b"team-key-for-tests"
@@ -36,3 +36,9 @@ def step(clock: ManualClock, team: list[TeamComms], ticks: int = 1) -> list[list
         for i, c in enumerate(team):
             got[i].extend(c.poll())
     return got
+
+
+def sealed_as(link: TeamComms, type_: int, seq: int, stamp_ns: int, payload: bytes) -> bytes:
+    """A datagram sealed with the team key as ``link`` would (its id and boot), with the
+    given sequence number and stamp: what an insider speaking for that drone sends."""
+    return seal(KEY, type_, link.id, seq, stamp_ns, payload, boot=link.endpoint.boot)

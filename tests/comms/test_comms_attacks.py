@@ -39,6 +39,7 @@ def test_forged_corrupt_truncated_replayed_old_are_dropped_by_reason(make_team, 
     captured, _ = raw.recvfrom(65536)
     assert open_datagram(KEY, captured).sender == 0
     now = clock.now_ns()
+    boot = a.endpoint.boot  # an insider speaking as drone 0 uses its boot id
     bad = {
         "bad_hmac": [seal(b"other-team", MsgType.STATUS, 0, 10_000, now, _status_payload()),
                      captured[:-1] + bytes([captured[-1] ^ 1]),  # corrupt tag
@@ -49,8 +50,8 @@ def test_forged_corrupt_truncated_replayed_old_are_dropped_by_reason(make_team, 
         "bad_version": [captured[:4] + b"\x09" + captured[5:]],
         "replay": [captured, captured],  # b already has it from a
         "too_old": [seal(KEY, MsgType.STATUS, 0, 10_001, now - 5_000_000_000,
-                         _status_payload())],
-        "bad_payload": [seal(KEY, MsgType.STATUS, 0, 10_002, now, b"\x00\x01")],
+                         _status_payload(), boot=boot)],
+        "bad_payload": [seal(KEY, MsgType.STATUS, 0, 10_002, now, b"\x00\x01", boot=boot)],
         "bad_type": [seal(KEY, 77, 0, 10_003, now, b"")],
         "self": [seal(KEY, MsgType.STATUS, 1, 10_004, now, _status_payload())],
     }
@@ -92,7 +93,8 @@ def test_bad_delta_and_incomplete_chunks_are_counted(make_team, raw):
                                   index=0, count=3, base=0, cut=5), b"x" * 100)
     seq0 = a.endpoint.seq + 500  # an insider ahead of a, inside the replay window
     for seq, payload in ((seq0, junk), (seq0 + 1, part)):
-        raw.sendto(seal(KEY, MsgType.CHUNK, 0, seq, now, payload), b.address)
+        raw.sendto(seal(KEY, MsgType.CHUNK, 0, seq, now, payload, boot=a.endpoint.boot),
+                   b.address)
     step(clock, [a, b], 1)
     assert b.dropped()["bad_delta"] == 1
     clock.advance(int(0.6e9))
@@ -128,4 +130,4 @@ def test_replay_window_accepts_each_sequence_once_and_reordering_within_it():
     assert w.accept(4)  # late but inside the window
     assert not w.accept(2)  # older than the window (10 - 8)
     assert w.accept(100) and not w.accept(92) and w.accept(93)
-    assert HEADER.size == 28
+    assert HEADER.size == 32
