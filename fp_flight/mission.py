@@ -231,13 +231,26 @@ class PlannerConfig(_Section):
 
 
 class RadioConfig(_Section):
-    """WiFi-style links between drones. ``range`` in metres, or ``"unlimited"``."""
+    """WiFi-style links between drones. ``range`` in metres, or ``"unlimited"``.
+
+    The team key is no mission field (a key in a mission file, committed and shared, is a
+    key in clear): ``fp-flight fly`` takes it from ``--team-key-file`` or
+    ``FP_FLIGHT_TEAM_KEY``, the emulator draws one per run (:mod:`fp_flight.comms.keys`).
+    """
 
     range: float | Literal["unlimited"] = "unlimited"
     loss: float = Field(0.0, ge=0, le=1)
     latency: float = Field(0.005, ge=0, le=10, description="s")
     bandwidth: float = Field(1_000_000.0, gt=0, le=1e10, description="bytes/s per drone")
-    team_key: str = "fp-flight-demo-key"
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_key(cls, data: Any) -> Any:
+        if isinstance(data, dict) and "team_key" in data:
+            raise ValueError("team_key is not read from missions (a key in a shared file is "
+                             "a key in clear): give it to fp-flight fly with --team-key-file "
+                             "or FP_FLIGHT_TEAM_KEY")
+        return data
 
     @field_validator("range", mode="before")
     @classmethod
