@@ -9,6 +9,7 @@ the whole team, with the ground truth) and ``DIR/<name>.summary.json``.
 
 from __future__ import annotations
 
+import secrets
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -109,12 +110,14 @@ class Lockstep:
 
     def _radio(self) -> RadioRelay:
         """Real UDP links between the agents, through a relay that applies the mission's
-        radio model (range, loss, latency, bandwidth) to the true positions."""
+        radio model (range, loss, latency, bandwidth) to the true positions, keyed with a
+        random key of this run (held by the links only: never logged)."""
         r = self.mission.radio
         relay = RadioRelay(range(len(self.drones)), RadioModel.of(
             r.range, r.loss, r.latency, r.bandwidth, seed=self.mission.seed))
+        key = secrets.token_bytes(32)
         for d in self.drones:
-            comms = comms_for_mission(self.mission, d.id, ("127.0.0.1", 0),
+            comms = comms_for_mission(self.mission, d.id, key, ("127.0.0.1", 0),
                                       relay.peers_of(d.id), self.clock, d.agent.map)
             relay.set_endpoint(d.id, comms.address)
             d.agent.attach_comms(comms)

@@ -11,8 +11,9 @@ test bench:
 - one ``fp-flight fly`` process per drone (``sys.executable -m fp_flight.cli fly``),
   connected with ``udpin://127.0.0.1:P+i`` (or ``tcp://127.0.0.1:P+10 i``) and
   ``--lidar udp://127.0.0.1:S+i``, given the resolved mission (overrides applied) as
-  ``DIR/<name>.mission.toml``; each writes ``DIR/<name>-uav{i}.mcap`` and its console
-  output to ``DIR/<name>-uav{i}.txt``;
+  ``DIR/<name>.mission.toml`` and a random team key of this run in the environment
+  (``FP_FLIGHT_TEAM_KEY``: never on a command line, in a file or in a log); each writes
+  ``DIR/<name>-uav{i}.mcap`` and its console output to ``DIR/<name>-uav{i}.txt``;
 - ground truth in the emulator: the agents' maps live in other processes, so coverage
   is what the sensors observed (:class:`~emulator.observed_volume.ObservedVolume`, one
   per drone, fed by every sweep on a worker thread), logged at 1 Hz with the true poses
@@ -27,8 +28,10 @@ acceleration and FP latency read from the agents' logs).
 
 from __future__ import annotations
 
+import os
 import queue
 import random
+import secrets
 import signal
 import socket
 import subprocess
@@ -51,6 +54,7 @@ from emulator.harness.setup import setup_mission
 from emulator.harness.summary import MissionSummary, counters_from_log, latency_stats, log_truth
 from emulator.lidar_service import LidarService, WorldSetup
 from emulator.observed_volume import ObservedVolume, team_coverage
+from fp_flight.comms import ENV_TEAM_KEY
 from fp_flight.logging import LogReader, LogWriter, topics
 from fp_flight.mission import Mission
 from fp_flight.wiring import open_log
@@ -157,14 +161,16 @@ def _write_mission(mission: Mission, path: Path) -> None:
 
 
 def _spawn(mission: Mission, i: int, connect: str, lidar: str, mission_file: Path,
-           out_dir: Path) -> _Agent:
+           out_dir: Path, team_key: str) -> _Agent:
+    """Start drone ``i``'s ``fp-flight fly``, ``team_key`` in its environment."""
     console = out_dir / f"{mission.name}-uav{i}.txt"
     cmd = [sys.executable, "-m", "fp_flight.cli", "fly", "--connect", connect,
            "--lidar", lidar, "--id", str(i), "--mission", str(mission_file),
            "--out", str(out_dir)]
     with open(console, "wb") as out:
         proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL, start_new_session=True)
+                                stdin=subprocess.DEVNULL, start_new_session=True,
+                                env={**os.environ, ENV_TEAM_KEY: team_key})
     return _Agent(i, proc, out_dir / f"{mission.name}-uav{i}.mcap", console)
 
 
@@ -294,8 +300,9 @@ def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> Miss
     mav_base = _free_base(n, rules.port_stride, kind)
     mission_file = out_dir / f"{mission.name}.mission.toml"
     _write_mission(mission, mission_file)
+    team_key = secrets.token_hex(32)
     agents = [_spawn(mission, i, rules.client_url("127.0.0.1", mav_base + rules.port_stride * i),
-                     f"udp://127.0.0.1:{setup.scan_port(i)}", mission_file, out_dir)
+                     f"udp://127.0.0.1:{setup.scan_port(i)}", mission_file, out_dir, team_key)
               for i in range(n)]
     log_path = out_dir / f"{mission.name}-truth.mcap"
     log = open_log(log_path, mission, "realtime", _text(mission),

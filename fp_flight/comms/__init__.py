@@ -5,7 +5,8 @@ bandwidth budget (see :mod:`fp_flight.comms.team`, which joins the other modules
 
 Use, from the control tick (never blocks)::
 
-    comms = comms_for_mission(mission, i, ("0.0.0.0", port), peer_addresses, clock, vmap)
+    key = team_key_from(args.team_key_file, os.environ)  # no default key (see keys.py)
+    comms = comms_for_mission(mission, i, key, ("0.0.0.0", port), peer_addresses, clock, vmap)
     comms.set_status(agent_status(position, velocity, yaw_deg, phase, target, done))
     for m in comms.poll():          # receives, merges peers' deltas into vmap, sends
         if m.kind is PeerKind.LOST: ...   # m.sender's area is now uncovered
@@ -19,6 +20,7 @@ Use, from the control tick (never blocks)::
 
 from fp_flight.comms.config import CommsConfig
 from fp_flight.comms.events import DeltaMerged, PeerKind, PeerMessage
+from fp_flight.comms.keys import ENV_TEAM_KEY, MIN_KEY_BYTES, team_key_from
 from fp_flight.comms.payloads import PeerStatus, PeerTarget
 from fp_flight.comms.peers import PeerState
 from fp_flight.comms.replay import ReplayWindow
@@ -28,7 +30,8 @@ from fp_flight.comms.team import TeamComms
 from fp_flight.comms.wire import DropReason, MsgType, open_datagram, seal
 
 __all__ = [
-    "CommsConfig", "DeltaMerged", "DropReason", "MsgType", "PeerKind", "PeerLinkStats",
-    "PeerMessage", "PeerState", "PeerStatus", "PeerTarget", "ReplayWindow", "TeamComms",
-    "agent_status", "comms_for_mission", "open_datagram", "seal",
+    "ENV_TEAM_KEY", "MIN_KEY_BYTES", "CommsConfig", "DeltaMerged", "DropReason", "MsgType",
+    "PeerKind", "PeerLinkStats", "PeerMessage", "PeerState", "PeerStatus", "PeerTarget",
+    "ReplayWindow", "TeamComms", "agent_status", "comms_for_mission", "open_datagram", "seal",
+    "team_key_from",
 ]

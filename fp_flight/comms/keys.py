@@ -75,8 +75,8 @@ def _read_key_file(path: str) -> bytes:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
     except OSError as err:
         raise BadInput(f"{where}: {err.strerror}") from None
-    with os.fdopen(fd, "rb") as f:
-        st = os.fstat(f.fileno())
+    try:
+        st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
             raise BadInput(f"{where}: not a regular file")
         mode = stat.S_IMODE(st.st_mode)
@@ -86,10 +86,11 @@ def _read_key_file(path: str) -> bytes:
         if st.st_size > MAX_KEY_FILE_BYTES:
             raise BadInput(f"{where}: {st.st_size} bytes is no key (at most "
                            f"{MAX_KEY_FILE_BYTES})")
-        try:
-            data = f.read(MAX_KEY_FILE_BYTES + 1)
-        except OSError as err:
-            raise BadInput(f"{where}: {err.strerror}") from None
+        data = os.read(fd, MAX_KEY_FILE_BYTES + 1)
+    except OSError as err:
+        raise BadInput(f"{where}: {err.strerror}") from None
+    finally:
+        os.close(fd)
     if len(data) > MAX_KEY_FILE_BYTES:
         raise BadInput(f"{where}: more than {MAX_KEY_FILE_BYTES} bytes is no key")
     return _strip_newline(data)

@@ -18,16 +18,18 @@ from fp_flight.perception.voxel_map import VoxelMap
 def comms_for_mission(
     mission: Mission,
     drone_id: int,
+    team_key: bytes,
     listen: Address,
     peers: Sequence[Address] | Mapping[int, Address],
     clock: Clock,
     map: VoxelMap | None,
     config: CommsConfig | None = None,
 ) -> TeamComms:
-    """A :class:`TeamComms` with the mission's team key and per-drone budget
-    (``radio.team_key``, ``radio.bandwidth`` bytes/s)."""
-    r = mission.radio
-    return TeamComms(drone_id, r.team_key, listen, peers, clock, r.bandwidth, map, config)
+    """A :class:`TeamComms` keyed with ``team_key`` (no default: at least 16 bytes, from
+    :func:`~fp_flight.comms.keys.team_key_from` or a harness's random per-run key) with the
+    mission's per-drone budget (``radio.bandwidth`` bytes/s)."""
+    return TeamComms(drone_id, team_key, listen, peers, clock, mission.radio.bandwidth, map,
+                     config)
 
 
 def agent_status(position: np.ndarray, velocity: np.ndarray, yaw_deg: float, phase: str,

@@ -89,13 +89,14 @@ def test_garbage_raises_value_error_only(data, which):
             pass
 
 
-def test_comms_for_mission_uses_the_mission_key_and_budget():
+def test_comms_for_mission_uses_the_given_key_and_the_mission_budget():
     from fp_flight.clock import ManualClock
     from fp_flight.comms import agent_status, comms_for_mission
     from fp_flight.mission import Mission
 
-    m = Mission.model_validate({"radio": {"bandwidth": 12345.0, "team_key": "k1"}})
-    with comms_for_mission(m, 0, ("127.0.0.1", 0), [], ManualClock(), None) as c:
-        assert c.bucket.rate == 12345.0 and c.endpoint._key == b"k1"
+    m = Mission.model_validate({"radio": {"bandwidth": 12345.0}})
+    key = b"k1" * 8
+    with comms_for_mission(m, 0, key, ("127.0.0.1", 0), [], ManualClock(), None) as c:
+        assert c.bucket.rate == 12345.0 and c.endpoint._key == key
     s = agent_status([1, 2, 3], [0, 0, 0], 5.0, "ready", None, True)
     assert s.exploring_done and s.target is None and s.position.tolist() == [1, 2, 3]
