@@ -9,6 +9,12 @@ seconds: :mod:`fp_flight.planning_round`) run inline in the tick in lockstep run
 (``background=True``), so setpoints keep streaming at the setpoint rate while a scan
 registers or a mixture fits. The map and what is built on it belong to that one thread.
 
+The scan watchdog (:mod:`fp_flight.scan_watchdog`, the mission's ``[watchdog]``) runs in
+every control tick, in both modes: no valid scan for ``scan_timeout_s`` in flight -> the
+setpoint becomes a hold where the drone stops (braking within the limits) and planning
+pauses; valid scans back -> explore on from a fresh plan; none for ``land_after_s`` more
+-> land, RTL or hold on. Each transition is an event on ``/uav{i}/events`` and ``/log``.
+
 Frames: world ENU (metres) throughout; the vehicle link converts to the autopilot's NED.
 Plans and setpoints are in the map's frame (the LiDAR odometry); the autopilot's local
 frame agrees with it when the odometry feeds the autopilot's estimator (external vision on
@@ -24,7 +30,7 @@ from __future__ import annotations
 
 import math
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -48,6 +54,7 @@ from fp_flight.perception.scan_source import ScanSource
 from fp_flight.planners import separation_velocity
 from fp_flight.planning_round import Plan, PlanningRound, Snapshot, peer_viewpoints_of, peers_of
 from fp_flight.pose_history import PoseHistory
+from fp_flight.scan_watchdog import ScanWatchdog
 from fp_flight.vehicle import Phase, VehicleLink
 
 __all__ = ["Agent", "AgentStatus"]
@@ -59,6 +66,8 @@ REACHED_TOLERANCE = 0.4
 SAME_TARGET_RADIUS = 0.3
 """A new plan's target this close (m) to the one being flown is the same target."""
 COMMS_LOG_PERIOD_NS = NS_PER_S
+HOLD_AT_REST = 0.05
+"""A drone holding for the scan watchdog is at rest below this speed (m/s)."""
 
 
 @dataclass
@@ -81,6 +90,9 @@ class AgentStatus:
     max_speed_cmd: float = 0.0
     max_accel_cmd: float = 0.0
     path_length: float = 0.0
+    watchdog: str = "ok"  # the scan watchdog's state (fp_flight.scan_watchdog)
+    watchdog_trips: int = 0  # holds it began
+    odometry_reseeds: int = 0  # LiDAR odometry restarted at the autopilot's pose
 
 
 class Agent:
@@ -119,7 +131,7 @@ class Agent:
         self.T_body_sensor = mount_transform(math.radians(mission.sensor.mount_pitch))
         self.map = VoxelMap(voxel=mission.map.voxel, bounds=(lo, hi), source_id=drone_id)
         self.frontiers = FrontierTracker(self.map, (lo, hi))
-        odometry = OdometryConfig(max_range=mission.sensor.range,
+        self._odometry_config = odometry = OdometryConfig(max_range=mission.sensor.range,
                                   min_range=mission.sensor.min_range,
                                   voxel_size=mission.map.icp_voxel,
                                   scan_period_s=1.0 / mission.sensor.rate)
@@ -158,6 +170,10 @@ class Agent:
         self._peer_positions = np.zeros((0, 3))
         self._crop: DenseCrop | None = None  # the last plan's map crop, for the control loop
         self._next_comms_log = 0
+        self.watchdog = ScanWatchdog(mission.watchdog)
+        self._hold: tuple[np.ndarray, float] | None = None  # autopilot frame (m, deg)
+        self._hold_rests = False  # the hold is where the drone came to rest
+        self._reseeded = False  # the LiDAR odometry was re-seeded in this hold
 
     def attach_comms(self, comms: TeamComms) -> None:
         """Share map deltas, status, targets and viewpoints with the team through
@@ -190,9 +206,12 @@ class Agent:
             st = self.link.state
             self.limiter.reset(st.position, st.yaw_deg, now)
             self._next_plan_ns = now
+            self._hold = None
         self._was_ready = ready
         if not self.background:
             self._think(now, ready)
+        self._watch(now, ready)
+        ready = self.link.phase == Phase.READY
         if ready:
             self._control(now)
         self.status.phase = self.link.phase.value
@@ -209,7 +228,7 @@ class Agent:
             self._exchange(now)
         if self.log is not None:
             self.log.map_maybe(now, self.map, self.status.n_frontiers)
-        if not ready or now < self._next_plan_ns:
+        if not ready or now < self._next_plan_ns or self.watchdog.holding:
             return bool(scans)
         self._next_plan_ns = now + int(self.mission.planner.replan_period * NS_PER_S)
         snap = self._snapshot(now)
@@ -250,6 +269,7 @@ class Agent:
     # ------------------------------------------------------------ perception
     def _perceive(self, scan: Scan) -> None:
         self.status.scans += 1
+        reseeded = self._reseed_maybe()
         res = self.odometry.register(scan)
         if self.log is not None:
             self.log.scan(scan, res)
@@ -258,6 +278,8 @@ class Agent:
             if self.log is not None:
                 self.log.event(scan.stamp_ns, "warning", f"odometry rejected a scan: {res.reason}")
             return
+        if not reseeded:  # a fresh odometry takes its first scan as it comes
+            self.watchdog.scan_ok(self.clock.now_ns())
         if self.autopilot_poses is None:  # else the pose is the autopilot's, every tick
             self._pose = body_pose_from_sensor(res.pose_world, self.T_body_sensor)
             self.autopilot_frame.observe(res.stamp_ns, self._pose[:3, 3])
@@ -265,11 +287,71 @@ class Agent:
         self.status.position = self.position
         self.status.yaw_deg = math.degrees(yaw_of(self._pose))
 
+    def _reseed_maybe(self) -> bool:
+        """The first scan of a watchdog hold: KISS-ICP, whose constant-velocity guess
+        ran on without scans, is lost (it locks on a wrong pose a few scans later); start
+        it afresh at the autopilot's pose, shifted into the map frame by the last measured
+        gap (the drone is at rest). True if it was re-seeded."""
+        if self.autopilot_poses is not None or not self.watchdog.holding or self._reseeded:
+            return False
+        self._reseeded = True
+        st = self.link.state
+        p = np.asarray(st.position, dtype=float) - self.autopilot_frame.target
+        self.odometry = LidarOdometry(self._odometry_config, pose_matrix(
+            p, math.radians(st.yaw_deg)) @ self.T_body_sensor)
+        self.status.odometry_reseeds += 1
+        if self.log is not None:
+            self.log.event(self.clock.now_ns(), "info", "scan watchdog: a scan again; "
+                           f"odometry re-seeded at the autopilot's pose {np.round(p, 2)} m")
+        return True
+
     def _track_distance(self) -> None:
         p = np.asarray(self.link.state.position, dtype=float)
         if self._last_truthful is not None and not self.link.state.landed:
             self.status.path_length += float(np.linalg.norm(p - self._last_truthful))
         self._last_truthful = p
+
+    # --------------------------------------------------------------- watchdog
+    def _watch(self, now: int, ready: bool) -> None:
+        """Act on the scan watchdog's transitions (:mod:`fp_flight.scan_watchdog`): hold
+        (:meth:`_hold_setpoint`), explore on from a fresh plan, or end the flight."""
+        ev = self.watchdog.update(now, ready)
+        self.status.watchdog = self.watchdog.state
+        if ev is None:
+            return
+        self.status.watchdog_trips = self.watchdog.trips
+        text = ev.text
+        if ev.action == "hold":
+            self._hold, self._reseeded = None, False
+            st = self.scans.stats
+            text += (f"; scan source: {st.scans} scans, {st.dropped} dropped "
+                     f"({st.outliers} outliers, {st.late} late, {st.corrupt} corrupt), "
+                     f"{st.resyncs} re-syncs; odometry rejected {self.status.odometry_failures}")
+        elif ev.action == "resume":
+            self._trajectory = None  # the old one is timed from before the hold
+            self._next_plan_ns = now
+        elif ev.action in ("land", "rtl"):
+            if self.link.config.end_action != ev.action:
+                self.link.config = replace(self.link.config, end_action=ev.action)
+            self.link.finish()
+        if self.log is not None:
+            self.log.event(now, ev.level, text)
+
+    def _hold_setpoint(self, now: int) -> Setpoint:
+        """The hold of a watchdog trip, in the autopilot's frame (the map may be stale):
+        until the drone has come to rest (reported speed below ``HOLD_AT_REST``), where it
+        would stop braking at ``a_max`` from its reported state, then where it rests, at
+        its yaw then; the limiter brakes the commanded velocity to zero within a_max."""
+        if self._hold is None or not self._hold_rests:
+            st = self.link.state
+            v = np.asarray(st.velocity, dtype=float)
+            speed = float(np.linalg.norm(v))
+            stop = np.asarray(st.position, dtype=float) + v * speed / (
+                2 * self.mission.limits.a_max)
+            self._hold = (stop, st.yaw_deg)
+            self._hold_rests = speed < HOLD_AT_REST
+        position, yaw = self._hold
+        return Setpoint(t_ns=now, position=position, velocity=np.zeros(3), yaw_deg=yaw)
 
     # ------------------------------------------------------------------ comms
     def _exchange(self, now: int) -> None:
@@ -359,6 +441,9 @@ class Agent:
 
     # ---------------------------------------------------------------- control
     def _control(self, now: int) -> None:
+        if self.watchdog.holding:  # no valid scans: brake and hold, streaming on
+            self._send(self._hold_setpoint(now))
+            return
         plan = self._plan
         if plan is not None and plan.target is not None and plan.path is not None:
             # the path ends at the target, or as close to it as the inflated map allows
@@ -382,8 +467,12 @@ class Agent:
                 if pushed is None:
                     self.status.separation_held += 1
                 sp = sp if pushed is None else pushed
+        self._send(self.autopilot_frame.to_autopilot(sp))
+
+    def _send(self, sp: Setpoint) -> None:
+        """Limit a setpoint (autopilot frame), note the commanded extremes, send, log."""
         previous = self.limiter.last
-        out = self.limiter.apply(self.autopilot_frame.to_autopilot(sp))
+        out = self.limiter.apply(sp)
         v = np.asarray(out.velocity, dtype=float)
         self.status.max_speed_cmd = max(self.status.max_speed_cmd, float(np.linalg.norm(v)))
         if previous is not None and out.t_ns > previous.t_ns:
