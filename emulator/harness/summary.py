@@ -66,8 +66,8 @@ class DroneCounters:
     autopilot_dropped: dict[str, int] = field(default_factory=dict)
 
 
-_SCAN_RECEIVED = ("scans", "datagrams")
-"""``ScanSourceStats`` fields that count what was received, not dropped."""
+_SCAN_NOT_DROPPED = ("scans", "datagrams", "resyncs")
+"""``ScanSourceStats`` fields that count what was received (or followed), not dropped."""
 
 
 def _autopilot_dropped(vehicle: Vehicle) -> dict[str, int]:
@@ -87,7 +87,7 @@ def counters_of(drone: int, comms: TeamComms | None, scans: ScanSource, link: Ve
     return DroneCounters(
         drone=drone, links=links,
         scan_dropped={f.name: int(getattr(st, f.name)) for f in fields(st)
-                      if f.name not in _SCAN_RECEIVED},
+                      if f.name not in _SCAN_NOT_DROPPED},
         mavlink_dropped={"bad": ls.bad_messages, "unknown": ls.unknown_messages,
                          "foreign": ls.foreign_messages},
         autopilot_dropped=_autopilot_dropped(vehicle))
