@@ -144,11 +144,14 @@ def test_pilot_takes_over_and_agent_stops_commanding(tmp_path):
         run.step()
     link = drone.agent.link
     assert link.phase == "PILOT"
-    sent = link.stats.setpoints_sent
+    sent, commands = link.stats.setpoints_sent, link.stats.commands_sent
     held = drone.vehicle.truth.position_enu.copy()
     for _ in range(60):
         run.step()
-    assert link.stats.setpoints_sent == sent  # never fights the pilot
+    # never fights the pilot: no commands, and only the hold stream that keeps PX4's
+    # offboard signal alive for a hand-back (PX4 does not fly setpoints outside OFFBOARD)
+    assert link.stats.commands_sent == commands
+    assert link.stats.setpoints_sent - sent >= 55
     assert drone.vehicle.truth.mode == "POSCTL"
     assert np.linalg.norm(drone.vehicle.truth.position_enu - held) < 1.0
     run.close()
