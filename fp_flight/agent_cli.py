@@ -17,6 +17,7 @@ also logged as an event.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import time
@@ -25,7 +26,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from fp_flight.clock import NS_PER_S, Clock, MonotonicClock
-from fp_flight.comms import comms_for_mission
+from fp_flight.comms import comms_for_mission, team_key_from
 from fp_flight.errors import BadInput
 from fp_flight.mission import load_mission
 from fp_flight.perception.scan_source import open_scan_source
@@ -168,6 +169,7 @@ def fly(args: argparse.Namespace) -> int:
         raise BadInput(f"--id {args.id}: the mission has drones 0..{mission.team.count - 1}")
     listen = _hostport(args.listen or f"0.0.0.0:{COMMS_PORT_BASE + args.id}", "--listen")
     peers = [_hostport(p, "--peers") for p in args.peers]
+    team_key = team_key_from(args.team_key_file, os.environ) if peers else None
     clock = MonotonicClock()
     transport = open_transport(args.connect)
     scans = open_scan_source(args.lidar)
@@ -177,9 +179,10 @@ def fly(args: argparse.Namespace) -> int:
                    Path(args.mission).read_text(encoding="utf-8"), drone=args.id,
                    connect=args.connect, overrides=" ".join(args.overrides))
     agent = build_agent(mission, args.id, transport, scans, clock, log, background=True)
-    if args.peers:
+    if team_key is not None:
         try:
-            comms = comms_for_mission(mission, args.id, listen, peers, clock, agent.map)
+            comms = comms_for_mission(mission, args.id, team_key, listen, peers, clock,
+                                      agent.map)
         except OSError as err:
             raise BadInput(f"--listen {listen[0]}:{listen[1]}: {err.strerror}") from None
         agent.attach_comms(comms)

@@ -24,8 +24,11 @@ def _parser() -> argparse.ArgumentParser:
     fly.add_argument("--id", type=int, required=True, help="drone index in the team (0-based)")
     fly.add_argument("--mission", required=True, help="mission file (TOML)")
     fly.add_argument("--peers", nargs="*", default=[],
-                     help="peer agents' comms addresses, host:port (UDP, HMAC with the "
-                          "mission's radio.team_key)")
+                     help="peer agents' comms addresses, host:port (UDP, HMAC-SHA256 with the "
+                          "team key: --team-key-file or FP_FLIGHT_TEAM_KEY)")
+    fly.add_argument("--team-key-file", default=None, metavar="PATH",
+                     help="file holding the team key, at least 16 bytes, mode 600 (needed with "
+                          "--peers unless FP_FLIGHT_TEAM_KEY is set; never pass a key itself)")
     fly.add_argument("--listen", default=None,
                      help="our comms address, host:port (default 0.0.0.0:7600+ID)")
     fly.add_argument("--out", default="logs", help="folder for the MCAP log")

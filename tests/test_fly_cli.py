@@ -7,6 +7,7 @@ on SIGTERM lands, disarms and exits with its log complete.
 
 from __future__ import annotations
 
+import os
 import selectors
 import signal
 import socket
@@ -65,7 +66,9 @@ def test_fly_takes_off_in_offboard_and_lands_on_sigterm(tmp_path: Path) -> None:
          "--status-interval", "0"],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     agent = _fly("--connect", f"udpin://127.0.0.1:{mav}", "--lidar", f"udp://127.0.0.1:{scan}",
-                 "--id", "0", "--mission", str(mission), "--out", str(tmp_path))
+                 "--id", "0", "--mission", str(mission), "--out", str(tmp_path),
+                 "--peers", f"127.0.0.1:{_free_udp_port()}",
+                 env={**os.environ, "FP_FLIGHT_TEAM_KEY": "a-team-key-of-32-bytes-for-tests"})
     log = tmp_path / "fly-cli-uav0.mcap"
     try:
         deadline = time.monotonic() + 75.0
@@ -92,8 +95,11 @@ def test_fly_takes_off_in_offboard_and_lands_on_sigterm(tmp_path: Path) -> None:
                     p.kill()
                     p.communicate()
     reader = LogReader(log)
-    msgs = list(reader.messages({"/uav0/state", "/uav0/setpoint", "/uav0/scan"}))
+    msgs = list(reader.messages({"/uav0/state", "/uav0/setpoint", "/uav0/scan",
+                                 "/uav0/comms", "/mission"}))
     assert not reader.truncated
+    assert any(m.topic == "/mission" for m in msgs)  # one wiring: fly logs the mission too
+    assert any(m.topic == "/uav0/comms" for m in msgs), "--peers with a key: no team link"
     states = [m.json() for m in msgs if m.topic == "/uav0/state"]
     last = states[-1]
     assert last["landed"] and not last["armed"], last
@@ -102,6 +108,20 @@ def test_fly_takes_off_in_offboard_and_lands_on_sigterm(tmp_path: Path) -> None:
     assert len(v) > 40  # >= 20 Hz while exploring
     assert np.linalg.norm(v[:, :2], axis=1).max() <= 1.0 + 1e-6  # the mission's v_max
     assert np.abs(v[:, 2]).max() <= 0.5 + 1e-6  # vz_max
+
+
+@pytest.mark.timeout(60)
+def test_fly_with_peers_refuses_to_start_without_a_team_key(tmp_path: Path) -> None:
+    mission = tmp_path / "m.toml"
+    mission.write_text(MISSION)
+    env = {k: v for k, v in os.environ.items() if k != "FP_FLIGHT_TEAM_KEY"}
+    p = _fly("--connect", "udpin://127.0.0.1:0", "--lidar", "udp://127.0.0.1:0",
+             "--peers", "127.0.0.1:7601", "--id", "0", "--mission", str(mission),
+             "--out", str(tmp_path), env=env)
+    _, err = p.communicate(timeout=50)
+    assert p.returncode == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "--team-key-file" in lines[0], err
 
 
 @pytest.mark.timeout(60)
