@@ -8,6 +8,9 @@ In process (lockstep)::
     loop: v.receive(client_bytes); clock.advance(dt_ns); v.step(dt_ns / 1e9)
           send(v.outgoing()); log(v.pop_events()); v.truth  # world-frame ground truth
 
+``receive`` takes a byte stream in any chunking (a pipe, a TCP connection); a datagram
+link feeds ``v.receive_datagram(d)`` once per datagram (each parsed on its own).
+
 On sockets: ``fp-emulator serve --vehicles N --flavor px4|ardupilot [--speedup X]
 [--base-port P]`` (``server.Server``; its ``fleet.callbacks`` take ``cb(vehicles, t_ns)``).
 
