@@ -116,6 +116,7 @@ class Agent:
         self.id = drone_id
         self.link = link
         self.scans = scans
+        scans.expect_rate(mission.sensor.rate)  # tells forged stamps from the sensor's
         self.clock = clock
         self.background = background
         start = mission.team.start_poses()[drone_id]

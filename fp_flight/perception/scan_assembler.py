@@ -9,21 +9,29 @@ A CRC-32 is not authentication: anyone on the network can send a well-formed sca
 the sequence number alone never decides what the stream is. :class:`ScanAssembler`
 follows one stream per drone:
 
-- **in the stream**: a scan up to ``WINDOW`` sequence numbers ahead of the newest scan
-  settled (delivered or given up), with a stamp no earlier than that scan's (less
-  ``STAMP_SLACK_NS``) and no more than ``MAX_STAMP_STEP_NS`` per sequence step later.
-  Its chunks are reassembled and the scan delivered.
+- **in the stream**: a scan from ``BEHIND`` sequence numbers behind to ``WINDOW`` ahead
+  of the newest scan settled (delivered or given up) whose stamp lies where the stream's
+  ``RECENT`` delivered scans put it: the median of their predictions with the stream's
+  stamp step per sequence step (the median of its own steps once it has shown two; until
+  then the sensor's period, which the agent gives from the mission's ``sensor.rate``),
+  within half a step, or up to ``MAX_SKIPPED`` frames later. With neither, a stamp no
+  earlier than the newest's (less ``STAMP_SLACK_NS``) and no more than
+  ``MAX_STAMP_STEP_NS`` per sequence step later. Its chunks are reassembled and the scan
+  delivered; a forged scan that passes (one that guessed the stream's stamps) is one more
+  scan, it does not displace the stream.
 - **late**: a chunk of a scan already settled (same sequence and stamp): dropped.
-- **outlier**: anything else (far ahead, behind, an implausible stamp). Outlier chunks
+- **outlier**: anything else (far ahead or behind, an implausible stamp). Outlier chunks
   are reassembled apart (they can never push a scan of the stream out), and a complete
-  outlier scan is dropped and counted, unless it is the ``CONFIRM``-th scan of a run
-  of outliers (each up to ``RUN_GAP`` sequence numbers after the previous one, stamps
-  advancing) that arrives while the stream has been silent for ``QUIET_PERIODS`` of
-  its own scan periods (median of its recent arrival intervals; between ``QUIET_MIN_S``
-  and ``QUIET_MAX_S``): that is a restarted (or jumped) sender, and the assembler
-  re-syncs to it (``resyncs``) and delivers the scan. One forged scan far ahead is one
-  outlier; a driver restarting from seq 0 is delivered from its third scan; a forged
-  run sent while the genuine stream keeps arriving never takes over.
+  outlier scan is dropped and counted, unless it is the ``CONFIRM``-th scan of a run of
+  outliers (each up to ``RUN_GAP`` sequence numbers after the previous one, stamps
+  advancing on the run's own line) that arrives while the stream has been silent for
+  ``QUIET_PERIODS`` of its own scan periods (median of its recent arrival intervals;
+  between ``QUIET_MIN_S`` and ``QUIET_MAX_S``): that is a restarted (or jumped) sender,
+  and the assembler re-syncs to it (``resyncs``, the run's stamps giving the new stream
+  its step) and delivers the scan. One forged scan far ahead is one outlier; a driver
+  restarting from seq 0 is delivered from its third scan; a forged run sent while the
+  genuine stream keeps arriving never takes over. A sensor that runs at another rate
+  than the mission says is followed after one re-sync (``QUIET_MIN_S`` after its first).
 
 Memory is bounded: at most ``max_pending`` partial scans per drone in the stream and as
 many outliers, at most ``MAX_PENDING_BYTES`` of chunks in all, ``MAX_STREAMS`` drones
@@ -70,12 +78,32 @@ RUN_GAP = 4
 MAX_RUNS = 8
 """Outlier runs followed per drone."""
 QUIET_PERIODS = 2.5
-QUIET_MIN_S, QUIET_MAX_S = 0.05, 5.0
+QUIET_MIN_S, QUIET_MAX_S = 0.25, 5.0
 DEFAULT_PERIOD_S = 0.1
 """Scan period assumed before a stream has shown its own (s)."""
 SETTLED = 64
 """Settled scans remembered per drone (to tell late chunks)."""
+BEHIND = 16
+"""Sequence numbers behind the newest scan that may still belong to the stream."""
+RECENT = 8
+"""Delivered scans whose (sequence, stamp) predict the stream's next stamps."""
+STAMP_JITTER_NS = 2_000_000
+"""Stamp jitter tolerated beyond half a period, ns."""
+MAX_SKIPPED = 4
+"""Sensor frames a stream may skip without skipping a sequence number."""
 _MASK = 0xFFFFFFFF
+
+
+def _on_line(stamp: int, expect: float, period: float) -> bool:
+    """A stamp (ns) where a stream with this period expects it: within half a period, or
+    up to ``MAX_SKIPPED`` frames later."""
+    tol = period / 2 + STAMP_JITTER_NS
+    return expect - tol <= stamp <= expect + tol + MAX_SKIPPED * period
+
+
+def _signed(x: int) -> int:
+    """A sequence difference modulo 2^32 as a signed number."""
+    return ((x + (1 << 31)) & _MASK) - (1 << 31)
 
 
 @dataclass
@@ -136,11 +164,25 @@ class _Partial:
 
 @dataclass
 class _Run:
-    """A run of complete outlier scans: the last one's sequence and stamp, and how many."""
+    """A run of complete outlier scans: the (sequence, stamp ns) of its last
+    ``CONFIRM``, and how many."""
 
-    seq: int
-    stamp_ns: int
+    scans: deque[tuple[int, int]]
     n: int = 1
+
+    def extends(self, seq: int, stamp: int) -> bool:
+        """Whether a scan continues the run: a few sequence numbers on, its stamp later
+        (by at most ``MAX_STAMP_STEP_NS`` per step) and, once the run has a stamp step of
+        its own, on its line."""
+        q1, t1 = self.scans[-1]
+        step = (seq - q1) & _MASK
+        if not 0 < step <= RUN_GAP or not t1 < stamp <= t1 + step * MAX_STAMP_STEP_NS:
+            return False
+        if len(self.scans) < 2:
+            return True
+        q0, t0 = self.scans[-2]
+        period = (t1 - t0) / ((q1 - q0) & _MASK)
+        return _on_line(stamp, t1 + step * period, period)
 
 
 @dataclass
@@ -151,16 +193,40 @@ class _Stream:
     stamp_ns: int = 0  # its stamp
     last_s: float | None = None  # receiver time of the last scan delivered (s)
     intervals: deque[float] = field(default_factory=lambda: deque(maxlen=8))
+    recent: deque[tuple[int, int]] = field(default_factory=lambda: deque(maxlen=RECENT))
     settled: OrderedDict[tuple[int, int], None] = field(default_factory=OrderedDict)
     runs: list[_Run] = field(default_factory=list)
+    prior_ns: float | None = None  # the sensor's scan period, if known (ns)
+
+    def ahead(self, seq: int) -> int:
+        """Sequence numbers ``seq`` lies ahead of the newest (negative: behind)."""
+        return _signed(seq - (self.newest or 0))
+
+    def period_ns(self) -> float | None:
+        """The stream's stamp step per sequence step, ns: the median over its recent
+        scans once they show two steps, else the sensor's period if known, else the one
+        step shown (None before two scans)."""
+        pts = sorted((self.ahead(q), t) for q, t in self.recent)
+        steps = [(t1 - t0) / (q1 - q0)
+                 for (q0, t0), (q1, t1) in zip(pts, pts[1:], strict=False)
+                 if q1 > q0 and t1 > t0]
+        if len(steps) >= 2 or (steps and self.prior_ns is None):
+            return statistics.median(steps)
+        return self.prior_ns
 
     def fits(self, seq: int, stamp: int) -> bool:
         """Whether a scan (sequence, stamp ns) continues this stream (module doc)."""
         if self.newest is None:
             return True
-        ahead = (seq - self.newest) & _MASK
-        return (0 < ahead <= WINDOW and self.stamp_ns - STAMP_SLACK_NS <= stamp
-                <= self.stamp_ns + ahead * MAX_STAMP_STEP_NS + STAMP_SLACK_NS)
+        d = self.ahead(seq)
+        if not -BEHIND < d <= WINDOW:
+            return False
+        period = self.period_ns()
+        if period is None:  # too few scans yet: stamps only roughly in order
+            return (self.stamp_ns + min(d, 0) * MAX_STAMP_STEP_NS - STAMP_SLACK_NS <= stamp
+                    <= self.stamp_ns + max(d, 0) * MAX_STAMP_STEP_NS + STAMP_SLACK_NS)
+        expect = statistics.median([t + _signed(seq - q) * period for q, t in self.recent])
+        return _on_line(stamp, expect, period)
 
     def remember(self, seq: int, stamp: int) -> None:
         self.settled[(seq, stamp)] = None
@@ -178,12 +244,11 @@ class _Stream:
     def extend_run(self, seq: int, stamp: int) -> _Run:
         """The outlier run this complete outlier scan continues (or a new one)."""
         for run in self.runs:
-            step = (seq - run.seq) & _MASK
-            if 0 < step <= RUN_GAP and run.stamp_ns < stamp <= (
-                    run.stamp_ns + step * MAX_STAMP_STEP_NS):
-                run.seq, run.stamp_ns, run.n = seq, stamp, run.n + 1
+            if run.extends(seq, stamp):
+                run.scans.append((seq, stamp))
+                run.n += 1
                 return run
-        run = _Run(seq, stamp)
+        run = _Run(deque([(seq, stamp)], maxlen=CONFIRM))
         self.runs.append(run)
         del self.runs[:-MAX_RUNS]
         return run
@@ -192,22 +257,37 @@ class _Stream:
 class ScanAssembler:
     """Reassembles scans from datagrams of the UDP format, following one stream per drone
     (module doc) and counting every drop in ``stats``; ``drone`` (if not None) is the
-    only drone id accepted; ``clock`` gives the receiver's time in seconds (monotonic)."""
+    only drone id accepted; ``clock`` gives the receiver's time in seconds (monotonic);
+    ``period_s``: the sensor's scan period if known (:meth:`expect_period`)."""
 
     def __init__(self, stats: ScanSourceStats, drone: int | None = None, max_pending: int = 4,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 period_s: float | None = None) -> None:
         self.stats = stats
         self.drone = drone
         self.max_pending = max_pending
         self.clock = clock
-        self._pending: dict[tuple[int, int], _Partial] = {}  # (drone, seq), oldest first
+        self._pending: dict[tuple[int, int, int], _Partial] = {}  # (drone, seq, stamp)
         self._bytes = 0
         self._streams: OrderedDict[int, _Stream] = OrderedDict()
+        self._prior_ns: float | None = None
+        if period_s is not None:
+            self.expect_period(period_s)
+
+    def expect_period(self, period_s: float) -> None:
+        """The sensor's scan period (s, from the mission's rate): the stamp step per
+        sequence step of every stream, known before its first scans (a stream can then
+        not be led astray by a forged scan among its first)."""
+        if not 0 < period_s <= 60:
+            raise ValueError(f"scan period {period_s} s out of (0, 60]")
+        self._prior_ns = period_s * NS_PER_S
+        for stream in self._streams.values():
+            stream.prior_ns = self._prior_ns
 
     def _stream(self, drone: int) -> _Stream:
         s = self._streams.get(drone)
         if s is None:
-            s = self._streams[drone] = _Stream()
+            s = self._streams[drone] = _Stream(prior_ns=self._prior_ns)
             while len(self._streams) > MAX_STREAMS:
                 old, _ = self._streams.popitem(last=False)
                 for key in [k for k in self._pending if k[0] == old]:
@@ -239,13 +319,13 @@ class ScanAssembler:
         if (seq, stamp) in stream.settled:
             self.stats.late += 1
             return None
-        key = (drone, seq)
+        key = (drone, seq, stamp)
         part = self._pending.get(key)
         if part is None:
             part = _Partial(count, stamp, total, outlier=not stream.fits(seq, stamp))
             self._pending[key] = part
             self._evict(drone, part.outlier)
-        elif (part.count, part.stamp_ns, part.total) != (count, stamp, total):
+        elif (part.count, part.total) != (count, total):
             self.stats.corrupt += 1
             return None
         if index in part.chunks:
@@ -289,8 +369,11 @@ class ScanAssembler:
             self.stats.resyncs += 1  # a restarted (or jumped) sender: follow it
             stream.runs.clear()
             stream.intervals.clear()
+            stream.recent.clear()
+            stream.recent.extend(run.scans)  # its stamp step, measured
             self._settle(drone, seq, stamp, stream, resync=True)
         else:
+            stream.recent.append((seq, stamp))
             self._settle(drone, seq, stamp, stream)
         if stream.last_s is not None:
             stream.intervals.append(now_s - stream.last_s)
@@ -301,19 +384,20 @@ class ScanAssembler:
 
     def _settle(self, drone: int, seq: int, stamp: int, stream: _Stream,
                 resync: bool = False) -> None:
-        """``seq`` is the newest scan of the stream: give up the stream's older partial
-        scans; on a re-sync all of the old stream's, and the outliers that fit the new
-        stream join it."""
-        stream.newest, stream.stamp_ns = seq, stamp
+        """``seq`` is done: if it is the stream's newest scan, give up the stream's older
+        partial scans; on a re-sync all of the old stream's, and the outliers that fit
+        the new stream join it."""
+        if resync or stream.newest is None or stream.ahead(seq) > 0:
+            stream.newest, stream.stamp_ns = seq, stamp
         for key in [k for k, p in self._pending.items() if k[0] == drone and not p.outlier]:
-            if resync or 0 < (seq - key[1]) & _MASK < 1 << 31:
+            if resync or 0 < _signed(stream.newest - key[1]):
                 self._drop(key)
         if resync:
             for key, p in self._pending.items():
-                if key[0] == drone and stream.fits(key[1], p.stamp_ns):
+                if key[0] == drone and stream.fits(key[1], key[2]):
                     p.outlier = False
 
-    def _drop(self, key: tuple[int, int], count: bool = True) -> None:
+    def _drop(self, key: tuple[int, int, int], count: bool = True) -> None:
         """Forget a partial scan; ``count``: as given up (incomplete, or outlier), and
         remembered as settled (its late chunks are ``late``)."""
         part = self._pending.pop(key)
@@ -326,7 +410,7 @@ class ScanAssembler:
             self.stats.incomplete += 1
         stream = self._streams.get(key[0])
         if stream is not None:
-            stream.remember(key[1], part.stamp_ns)
+            stream.remember(key[1], key[2])
 
     def _evict(self, drone: int, outlier: bool) -> None:
         """Keep at most ``max_pending`` partial scans of ``drone`` of this kind (stream or
@@ -335,7 +419,7 @@ class ScanAssembler:
         for key in keys[: max(0, len(keys) - self.max_pending)]:
             self._drop(key)
 
-    def _budget(self, keep: tuple[int, int]) -> None:
+    def _budget(self, keep: tuple[int, int, int]) -> None:
         """Stay within ``MAX_PENDING_BYTES``: drop outlier partials first, then the
         stream's, oldest first (``keep``, the one just fed, last)."""
         if self._bytes <= MAX_PENDING_BYTES:

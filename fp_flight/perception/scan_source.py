@@ -72,6 +72,10 @@ class ScanSource(ABC):
     def poll(self) -> list[Scan]:
         """Scans arrived since the last call, oldest first; never blocks."""
 
+    def expect_rate(self, rate_hz: float) -> None:  # noqa: B027 - optional hook
+        """The sensor's scan rate (Hz, the mission's ``sensor.rate``): a source that can
+        tell a forged scan by its stamp uses it (the UDP source); others ignore it."""
+
     def close(self) -> None:  # noqa: B027 - optional hook, most sources hold nothing
         """Release sockets/files; polling afterwards returns nothing."""
 
@@ -174,6 +178,10 @@ class UdpScanSource(QueueScanSource):
     def poll(self) -> list[Scan]:
         with self._lock:  # the assembler counts completed scans itself
             return self._drain()
+
+    def expect_rate(self, rate_hz: float) -> None:
+        with self._lock:
+            self._assembler.expect_period(1.0 / rate_hz)
 
     def close(self) -> None:
         if self._stop.is_set():

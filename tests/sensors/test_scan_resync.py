@@ -16,6 +16,7 @@ import pytest
 
 from emulator.sensors.stream import ScanSender, encode_scan
 from fp_flight.perception.scan import Scan
+from fp_flight.perception.scan_assembler import ScanAssembler, ScanSourceStats
 from fp_flight.perception.scan_source import UdpScanSource
 
 PERIOD_S = 0.1  # a 10 Hz LiDAR
@@ -108,3 +109,32 @@ def test_a_forged_run_never_takes_over_a_live_stream() -> None:
         stats = src.stats
     assert [s.stamp_ns for s in got] == [_stamp(k) for k in range(12)]
     assert stats.resyncs == 0 and stats.outliers == 48
+
+
+def _feed(asm: ScanAssembler, k: int, seq: int, stamp: int, now_s: float) -> list[Scan]:
+    grams = encode_scan(*_points(k, 300), stamp, seq=seq, max_datagram=2000)
+    return [s for g in grams if (s := asm.feed(g, now_s)) is not None]
+
+
+def test_the_sensor_rate_guards_the_first_scans_and_in_window_forgeries() -> None:
+    stats = ScanSourceStats()
+    asm = ScanAssembler(stats, drone=0, period_s=PERIOD_S)  # the agent: 1 / sensor.rate
+    got = _feed(asm, 0, 7, _stamp(0), 0.0)
+    # forged scans in the sequence window with stamps off the stream's line: outliers
+    for seq, stamp in ((8, _stamp(70)), (9, 2**62), (6, _stamp(0) - 10**9), (8, 0)):
+        assert _feed(asm, 99, seq, stamp, 0.01) == []
+    for k in range(1, 20):
+        got += _feed(asm, k, 7 + k, _stamp(k), k * PERIOD_S)
+    assert [s.stamp_ns for s in got] == [_stamp(k) for k in range(20)]
+    assert stats.outliers == 4 and stats.resyncs == 0
+
+
+def test_a_sensor_faster_than_the_mission_says_is_followed_after_one_resync() -> None:
+    stats = ScanSourceStats()
+    asm = ScanAssembler(stats, drone=0, period_s=0.1)  # the mission says 10 Hz ...
+    got = []
+    for k in range(20):  # ... the sensor runs at 25 Hz
+        got += _feed(asm, k, k, STAMP0 + k * 40_000_000, k * 0.04)
+    # lost until it has been re-synced to (its third scan after QUIET_MIN_S), then kept
+    assert [s.stamp_ns for s in got[1:]] == [STAMP0 + k * 40_000_000 for k in range(7, 20)]
+    assert stats.resyncs == 1 and stats.outliers == 6

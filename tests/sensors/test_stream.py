@@ -58,7 +58,7 @@ def test_udp_round_trip_of_lidar_scans_over_a_real_socket() -> None:
             pts, times = lidar.scan(pose_matrix(9.0, 18.0, 1.5, yaw=0.2 * k))
             tx.send(pts, times, stamp_ns=100_000_000 * k)
             sent.append((pts, times))
-        tx.send(np.zeros((0, 3)), np.zeros(0), stamp_ns=999)  # an empty scan travels too
+        tx.send(np.zeros((0, 3)), np.zeros(0), stamp_ns=300_000_000)  # an empty scan too
         got = _wait(src, 4)
         stats = src.stats
     assert len(got) == 4
@@ -66,7 +66,7 @@ def test_udp_round_trip_of_lidar_scans_over_a_real_socket() -> None:
         assert scan.stamp_ns == 100_000_000 * k and scan.sensor_id == 2
         np.testing.assert_array_equal(scan.points, pts)
         np.testing.assert_array_equal(scan.times, times)
-    assert len(got[3]) == 0 and got[3].stamp_ns == 999
+    assert len(got[3]) == 0 and got[3].stamp_ns == 300_000_000
     assert stats.scans == 4 and stats.dropped == 0
     assert stats.datagrams == tx.datagrams_sent
 
