@@ -105,3 +105,38 @@ def test_scans_back_before_the_deadline_the_drone_explores_on(tmp_path):
     assert sum("holding position" in m for _, m in events) == 1, events
     assert sum("exploring on" in m for _, m in events) == 1, events
     assert not any("landing" in m for _, m in events), events
+
+
+def test_in_real_time_the_same_watchdog_holds_and_lands(tmp_path):
+    """Perception and planning on the agent's worker thread (``background=True``, as
+    ``fp-flight fly`` runs), the control loop paced in real time: the watchdog lives in the
+    control tick, so it holds and lands the same way."""
+    import time
+
+    mission = load_mission(CI_MISSION, ["name=rt", "success.time_limit=60",
+                                        "watchdog.land_after_s=2"])
+    run = Lockstep(mission, tmp_path)
+    drone, link = run.drones[0], run.drones[0].agent.link
+    drone.agent.background = True  # before its first step: the worker thread starts there
+    wall0 = time.monotonic()
+
+    def step() -> None:
+        assert run.step() is None
+        time.sleep(max(0.0, wall0 + run.clock.now_ns() / S - time.monotonic()))
+
+    while not (link.phase == "READY" and run.clock.now_ns() > 6 * S):
+        step()
+        assert run.clock.now_ns() < 30 * S, link.phase
+    assert drone.agent.watchdog.state == "ok"  # scans flow: no false trip
+    cut = run.clock.now_ns() / S
+    _cut_scans(run)
+    while link.phase != "DONE":
+        step()
+        assert run.clock.now_ns() / S < cut + 15, link.phase
+    drone.agent.close()
+    assert not drone.vehicle.truth.armed and drone.vehicle.truth.landed
+    events = _events(run)
+    hold = [t - cut for t, m in events if "holding position" in m]
+    land = [t - cut for t, m in events if "scan watchdog" in m and "landing" in m]
+    assert len(hold) == 1 and hold[0] <= TIMEOUT_S + 0.3, events
+    assert len(land) == 1 and abs(land[0] - hold[0] - 2.0) < 0.1, events
