@@ -174,8 +174,9 @@ def main() -> int:
         print(f"  {name:11s} {getattr(stats, name)}")
     print(f"  re-syncs    {stats.resyncs}")
     print(f"  NaN/inf points removed from delivered scans: {stats.nonfinite_points}")
-    crashes = 0 if alive else 1
-    print(f"crashes: {crashes} (receiver thread {'alive' if alive else 'DEAD'})")
+    crashes = stats.errors + (0 if alive else 1)
+    print(f"crashes: {crashes} (datagrams whose handling raised: {stats.errors}; receiver "
+          f"thread {'alive' if alive else 'DEAD'})")
     delivered = [s.stamp_ns for s in got]
     genuine = set(genuine_stamps)
     n_genuine = sum(1 for s in delivered if s in genuine)

@@ -115,7 +115,8 @@ class ScanSourceStats:
     (chunks of a scan already delivered or given up), ``incomplete`` (scans of the stream
     given up with chunks missing), ``outliers`` (scans off the stream's sequence or
     stamps, complete or not), ``overflow`` (scans dropped because the queue was full),
-    ``nonfinite_points`` (NaN/inf points removed from delivered scans)."""
+    ``nonfinite_points`` (NaN/inf points removed from delivered scans); ``errors``:
+    datagrams whose handling raised (a bug: the UDP receiver counts it and carries on)."""
 
     scans: int = 0
     datagrams: int = 0
@@ -128,6 +129,7 @@ class ScanSourceStats:
     overflow: int = 0
     resyncs: int = 0
     nonfinite_points: int = 0
+    errors: int = 0
 
     @property
     def dropped(self) -> int:
@@ -225,7 +227,8 @@ class _Stream:
         if period is None:  # too few scans yet: stamps only roughly in order
             return (self.stamp_ns + min(d, 0) * MAX_STAMP_STEP_NS - STAMP_SLACK_NS <= stamp
                     <= self.stamp_ns + max(d, 0) * MAX_STAMP_STEP_NS + STAMP_SLACK_NS)
-        expect = statistics.median([t + _signed(seq - q) * period for q, t in self.recent])
+        anchors = self.recent or [(self.newest, self.stamp_ns)]
+        expect = statistics.median([t + _signed(seq - q) * period for q, t in anchors])
         return _on_line(stamp, expect, period)
 
     def remember(self, seq: int, stamp: int) -> None:

@@ -171,7 +171,11 @@ class UdpScanSource(QueueScanSource):
                     return
                 continue
             with self._lock:
-                scan = self._assembler.feed(data)
+                try:
+                    scan = self._assembler.feed(data)
+                except Exception:  # noqa: BLE001 - a bug must not deafen the sensor for good
+                    self._stats.errors += 1
+                    continue
                 if scan is not None:
                     self._append(scan)
 

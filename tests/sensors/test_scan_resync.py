@@ -10,11 +10,14 @@ from __future__ import annotations
 
 import socket
 import time
+import zlib
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from emulator.sensors.stream import ScanSender, encode_scan
+from emulator.sensors.stream import HEADER, ScanSender, encode_scan
 from fp_flight.perception.scan import Scan
 from fp_flight.perception.scan_assembler import ScanAssembler, ScanSourceStats
 from fp_flight.perception.scan_source import UdpScanSource
@@ -138,3 +141,20 @@ def test_a_sensor_faster_than_the_mission_says_is_followed_after_one_resync() ->
     # lost until it has been re-synced to (its third scan after QUIET_MIN_S), then kept
     assert [s.stamp_ns for s in got[1:]] == [STAMP0 + k * 40_000_000 for k in range(7, 20)]
     assert stats.resyncs == 1 and stats.outliers == 6
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 6), st.integers(-2, 8), st.integers(0, 2),
+                          st.integers(1, 2), st.integers(0, 6), st.integers(0, 6),
+                          st.integers(0, 3), st.floats(0, 5)), max_size=60),
+       st.sampled_from([None, 0.1]))
+def test_valid_crc_forgeries_in_any_order_never_raise(grams, period) -> None:
+    """Well-formed datagrams with any sequence, stamp, chunk layout and arrival time."""
+    stats = ScanSourceStats()
+    asm = ScanAssembler(stats, period_s=period)
+    for seq, stamp_k, index, count, total, first, n, now in grams:
+        body = np.zeros((n, 4), "<f4").tobytes()
+        head = (b"FPSC", 1, 0, 0, seq, index, count, _stamp(stamp_k), total, first)
+        crc = zlib.crc32(body, zlib.crc32(HEADER.pack(*head, 0)))
+        asm.feed(HEADER.pack(*head, crc) + body, now)
+    assert stats.datagrams == len(grams)
