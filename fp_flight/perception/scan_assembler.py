@@ -14,9 +14,9 @@ follows one stream per drone:
   ``RECENT`` delivered scans put it: the median of their predictions with the stream's
   stamp step per sequence step (the median of its own steps once it has shown two; until
   then the sensor's period, which the agent gives from the mission's ``sensor.rate``),
-  within half a step, or up to ``MAX_SKIPPED`` frames later. With neither, a stamp no
-  earlier than the newest's (less ``STAMP_SLACK_NS``) and no more than
-  ``MAX_STAMP_STEP_NS`` per sequence step later. Its chunks are reassembled and the scan
+  from 3/4 of a step earlier to half a step, or ``MAX_SKIPPED`` frames, later. With
+  neither, a stamp no earlier than the newest's (less ``STAMP_SLACK_NS``) and no more
+  than ``MAX_STAMP_STEP_NS`` per sequence step later. Its chunks are reassembled and the scan
   delivered; a forged scan that passes (one that guessed the stream's stamps) is one more
   scan, it does not displace the stream.
 - **late**: a chunk of a scan already settled (same sequence and stamp): dropped.
@@ -95,10 +95,11 @@ _MASK = 0xFFFFFFFF
 
 
 def _on_line(stamp: int, expect: float, period: float) -> bool:
-    """A stamp (ns) where a stream with this period expects it: within half a period, or
-    up to ``MAX_SKIPPED`` frames later."""
-    tol = period / 2 + STAMP_JITTER_NS
-    return expect - tol <= stamp <= expect + tol + MAX_SKIPPED * period
+    """A stamp (ns) where a stream with this period expects it: from 3/4 of a period
+    earlier (a sender catching up after late sweeps) to half a period, or up to
+    ``MAX_SKIPPED`` frames, later."""
+    return (expect - 0.75 * period - STAMP_JITTER_NS <= stamp
+            <= expect + (0.5 + MAX_SKIPPED) * period + STAMP_JITTER_NS)
 
 
 def _signed(x: int) -> int:
