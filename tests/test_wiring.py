@@ -17,9 +17,10 @@ def test_open_log_writes_metadata_and_mission_that_review_reads(tmp_path: Path) 
     mission = mission_from_dict(MISSION)
     log = open_log(tmp_path / "w.mcap", mission, "fly", "name = 'wired'\n", drone=1)
     log.close()
-    meta = LogReader(tmp_path / "w.mcap").metadata["fp-flight"]
+    reader = LogReader(tmp_path / "w.mcap")
+    msgs = [m.json() for m in reader.messages({topics.MISSION})]
+    meta = reader.metadata["fp-flight"]  # known once the reader has passed it
     assert (meta["mode"], meta["drone"], meta["mission_name"]) == ("fly", "1", "wired")
-    msgs = [m.json() for m in LogReader(tmp_path / "w.mcap").messages({topics.MISSION})]
     assert len(msgs) == 1 and msgs[0]["v_max"] == 0.7
     lim = load_flight(tmp_path / "w.mcap").limits
     assert lim.source == "/mission"
