@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 import threading
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -332,9 +332,7 @@ class Agent:
             self._trajectory = None  # the old one is timed from before the hold
             self._next_plan_ns = now
         elif ev.action in ("land", "rtl"):
-            if self.link.config.end_action != ev.action:
-                self.link.config = replace(self.link.config, end_action=ev.action)
-            self.link.finish()
+            self.link.finish(ev.action)
         if self.log is not None:
             self.log.event(now, ev.level, text)
 

@@ -117,6 +117,9 @@ class FlyEnding:
             return f"stopped by {signal_name}"
         if self.agent.status.exploring_done:
             return "explored everything reachable"
+        if self.agent.status.watchdog in ("landing", "rtl"):
+            return (f"no valid LiDAR scan for {self.agent.mission.watchdog.land_after_s:g} s "
+                    f"of holding (scan watchdog: {self.agent.status.watchdog})")
         if now > self.limit_ns:
             return "time limit"
         if self.agent.link.phase == Phase.PREFLIGHT and st.error:

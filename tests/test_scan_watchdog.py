@@ -59,14 +59,19 @@ def test_scans_stop_in_flight_the_drone_holds_warns_and_lands(tmp_path):
     _cut_scans(run)
     lim = run.mission.limits
     speeds, sent = [], []
+    reason = None
     while link.phase != "DONE":
-        assert run.step() is None
+        reason = run.step()
+        assert reason is None or "scan watchdog" in reason, reason
         t = run.clock.now_ns() / S - cut
         speeds.append((t, float(np.linalg.norm(drone.vehicle.truth.velocity_enu))))
         sent.append((t, link.stats.setpoints_sent))
         assert t < TIMEOUT_S + LAND_AFTER_S + 15, f"not landed: {link.phase}"
     truth = drone.vehicle.truth
     assert not truth.armed and truth.landed and not truth.crashed
+    for _ in range(40):  # the mission ends at the next 1 Hz truth tick, saying why
+        reason = reason or run.step()
+    assert reason == "the scan watchdog ended every drone's flight (no valid scans)"
     events = _events(run)
     hold = [t - cut for t, m in events if "holding position" in m]
     land = [t - cut for t, m in events if "scan watchdog" in m and "landing" in m]

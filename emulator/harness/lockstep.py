@@ -180,6 +180,9 @@ class Lockstep:
             return "no drone left"
         if all(d.agent.status.exploring_done for d in self.active):
             return "nothing reachable left to explore"
+        if all(d.agent.status.watchdog in ("landing", "rtl") and d.agent.status.phase == "DONE"
+               for d in self.active):
+            return "the scan watchdog ended every drone's flight (no valid scans)"
         return None
 
     def run(self) -> MissionSummary:

@@ -81,6 +81,7 @@ class VehicleLink:
         }
         self._started = False
         self._finish_requested = False
+        self._end_action = self.config.end_action
         self._land_mode_seen = False
         self._lost_from: Phase | None = None
         self._landed_since: int | None = None
@@ -131,9 +132,14 @@ class VehicleLink:
         self._finish_requested = False
         self.state.error = None
 
-    def finish(self) -> None:
-        """End the flight: land (or RTL, per ``end_action``) and disarm. In PILOT the pilot
-        stays in charge and no command is sent; if the pilot hands control back, we land."""
+    def finish(self, action: Literal["land", "rtl"] | None = None) -> None:
+        """End the flight: land or RTL (``action``; None: what an earlier call asked, else the
+        config's ``end_action``) and disarm. In PILOT the pilot stays in charge and no
+        command is sent; if the pilot hands control back, we land."""
+        if action is not None:
+            self._end_action = action
+        elif not self._finish_requested:
+            self._end_action = self.config.end_action
         self._finish_requested = True
         if self.phase in (Phase.PREFLIGHT, Phase.TAKEOFF, Phase.READY):
             if self.state.armed or not self.state.landed:
@@ -323,7 +329,7 @@ class VehicleLink:
     def _landing(self, now: int) -> None:
         assert self.flavor is not None
         st = self.state
-        mode = self.flavor.land_mode if self.config.end_action == "land" else self.flavor.rtl_mode
+        mode = self.flavor.land_mode if self._end_action == "land" else self.flavor.rtl_mode
         if not st.armed and st.landed:
             self.commands.clear()
             self._event("info", "landed and disarmed")

@@ -61,10 +61,15 @@ def test_takeoff_fly_land(flavor):
     assert rig.link.stats.bad_messages == 0 and rig.vehicle.counters.wrong_target == 0
 
 
-def test_rtl_end_action():
-    rig = Rig("px4", home=(2.0, 3.0, 0.0), end_action="rtl", params={"RTL_RETURN_ALT": 3.0})
+@pytest.mark.parametrize("configured, asked", [("rtl", None), ("land", "rtl")])
+def test_rtl_end_action(configured, asked):
+    """RTL by the config's end_action, or asked for by finish() (the scan watchdog's rtl);
+    a later plain finish() keeps what was asked."""
+    rig = Rig("px4", home=(2.0, 3.0, 0.0), end_action=configured,
+              params={"RTL_RETURN_ALT": 3.0})
     ready(rig)
     fly(rig, np.array([[5.0, 3.0, 1.5]]))
+    rig.link.finish(asked)
     rig.link.finish()
     assert rig.run_until(lambda r: r.link.phase == Phase.DONE, 60.0), rig.link.events
     assert np.linalg.norm(rig.vehicle.truth.position_enu[:2] - [2.0, 3.0]) < 0.5
