@@ -1,6 +1,6 @@
 """Scan transport over UDP: the wire format (the spec) and the emulator's sender.
 
-This docstring is the specification; ``fp_flight/perception/scan_source.py`` implements
+This docstring is the specification; ``fp_flight/perception/scan_assembler.py`` implements
 the receiving side against it without importing the emulator, and a real LiDAR driver
 bridge may implement the sending side in any language.
 
@@ -33,7 +33,11 @@ drops, and counts, datagrams that are short, not a multiple of 16 past the heade
 carry another magic/version ("foreign"), fail the CRC or are inconsistent ("corrupt"),
 repeat a chunk ("duplicate"), or belong to a scan it already delivered or gave up on
 ("late"); it gives up on ("incomplete") a partial scan once a newer scan of the same
-drone completes or too many partial scans are pending.
+drone completes or too many partial scans are pending. The CRC is no authentication:
+a receiver follows one stream per drone (sequence numbers close to the newest, stamps
+where the stream's period predicts them), counts scans off it as "outliers", and
+re-syncs to a restarted sender only when its new stream keeps arriving while the old
+one is silent; it removes NaN/inf points before delivering a scan.
 """
 
 from __future__ import annotations
