@@ -340,7 +340,7 @@ class _Link:
 
 def _ending(link: _Link, clock: ManualClock) -> tuple[FlyEnding, list[str]]:
     finished: list[str] = []
-    agent = SimpleNamespace(link=link, status=SimpleNamespace(exploring_done=False),
+    agent = SimpleNamespace(link=link, status=SimpleNamespace(exploring_done=False, watchdog="ok"),
                             finish=lambda: finished.append(link.state.phase))
     return FlyEnding(agent, clock, 60.0), finished
 
@@ -384,6 +384,17 @@ def test_fly_ending_start_refused() -> None:
     assert end.tick(None)
     assert end.summary() == ("could not start (MAV_CMD_COMPONENT_ARM_DISARM failed after 5 "
                              "tries); never took off; vehicle disarmed on the ground")
+
+
+def test_fly_ending_names_the_scan_watchdog() -> None:
+    clock = ManualClock()
+    link = _Link("READY", "OFFBOARD", True, 1.5)
+    end, finished = _ending(link, clock)
+    end.agent.mission = SimpleNamespace(watchdog=SimpleNamespace(land_after_s=10.0))
+    assert not end.tick(None) and not finished
+    end.agent.status.watchdog = "landing"  # no valid scans: the watchdog lands the drone
+    assert not end.tick(None)
+    assert end.cause == "no valid LiDAR scan for 10 s of holding (scan watchdog: landing)"
 
 
 def test_vehicle_left_no_autopilot() -> None:
