@@ -54,7 +54,8 @@ class DroneCounters:
     ``scan_dropped``: the scan source's drops (``ScanSourceStats`` fields: datagrams or
     scans; ``nonfinite_points``: points). ``mavlink_dropped``: MAVLink messages the
     agent's vehicle link dropped: ``bad`` (parse errors, bad CRC), ``unknown`` (unknown
-    message ids), ``foreign`` (another system or component). Both None where not known
+    message ids); messages of other systems or components are not drops (the link ignores
+    them by design, e.g. the autopilot's other components). Both None where not known
     (real time: not in the agent's log). ``autopilot_dropped``: what the emulated
     autopilot dropped (``junk_bytes`` in bytes, the rest in frames or messages).
     """
@@ -88,8 +89,7 @@ def counters_of(drone: int, comms: TeamComms | None, scans: ScanSource, link: Ve
         drone=drone, links=links,
         scan_dropped={f.name: int(getattr(st, f.name)) for f in fields(st)
                       if f.name not in _SCAN_NOT_DROPPED},
-        mavlink_dropped={"bad": ls.bad_messages, "unknown": ls.unknown_messages,
-                         "foreign": ls.foreign_messages},
+        mavlink_dropped={"bad": ls.bad_messages, "unknown": ls.unknown_messages},
         autopilot_dropped=_autopilot_dropped(vehicle))
 
 

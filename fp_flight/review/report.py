@@ -65,7 +65,9 @@ def flight_section(f: Flight, s: dict[str, Any]) -> str:
         ["coverage", f"{s['coverage_final']} ({s['coverage_source']}); "
                      f"{f.limits.coverage_target:.0%} at {s['time_to_target_s']} s"],
         ["overlaps", s["overlaps"]],
-        ["min separation (m)", f"{s['min_separation_m']} at {s['min_separation_t_s']} s"
+        ["min separation (m)", (f"{s['min_separation_m']} at {s['min_separation_t_s']} s"
+                                if s["min_separation_m"] is not None
+                                else "n/a (fewer than two drones)")
          + (f"; below the {f.limits.min_separation} m limit for "
             f"{s['separation_below_limit_s']} s" if s["separation_below_limit_s"] else "")],
         ["ground truth", "yes" if s["has_truth"] else "no (real flight)"],
@@ -164,7 +166,8 @@ def text_summary(s: dict[str, Any]) -> str:
     lines.append(f"  coverage {s['coverage_final']} ({s['coverage_source']}), "
                  f"target {s['coverage_target']} at {s['time_to_target_s']} s; "
                  f"overlaps {s['overlaps']}; path {s['path_length_total_m']} m; "
-                 f"min separation {s['min_separation_m']} m")
+                 + (f"min separation {s['min_separation_m']} m" if s["min_separation_m"]
+                    is not None else "min separation n/a (fewer than two drones)"))
     for p in s["per_drone"]:
         drops = ", ".join(f"{peer} {k}={n}" for peer, c in p["comms"].items()
                           for k, n in c["drop_reasons"].items())

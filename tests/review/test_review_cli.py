@@ -215,3 +215,14 @@ def test_only_bad_logs_exit_2_with_one_line_each(tmp_path: Path) -> None:
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 2 and "a.mcap" in lines[0] and "b.mcap" in lines[1]
     assert not (tmp_path / "r" / "report.html").exists()
+
+
+def test_one_drone_review_says_separation_does_not_apply(tmp_path: Path) -> None:
+    log = tmp_path / "solo.mcap"
+    write_synthetic_log(log, SyntheticFlight(drones=1, duration_s=10, scan_points=100,
+                                             name="solo"))
+    res = _cli(str(log), "--out", str(tmp_path / "r"))
+    assert res.returncode == 0, res.stderr
+    html = (tmp_path / "r" / "report.html").read_text()
+    for text in (res.stdout, html):
+        assert "n/a (fewer than two drones)" in text and "None" not in text
