@@ -25,8 +25,7 @@ class VehicleConfig:
     ``position_noise_std`` / ``velocity_noise_std`` (m, m/s) perturb reported telemetry only;
     ``truth`` stays exact. ``epoch_unix_s`` is the Unix time at mission start, used for
     SYSTEM_TIME and MAVLink 2 signing timestamps (None: the wall time at construction).
-    ``offboard_min_stream_s``: how long (s) PX4-flavour setpoints must have streamed before
-    OFFBOARD may be entered. ``signing_key``: 32 raw bytes or a passphrase (SHA-256'd);
+    ``signing_key``: 32 raw bytes or a passphrase (SHA-256'd);
     when set, unsigned or wrongly signed messages are rejected (except RADIO_STATUS).
     """
 
@@ -45,7 +44,6 @@ class VehicleConfig:
     battery_initial: float = 1.0
     hover_current_a: float = 18.0
     epoch_unix_s: float | None = None
-    offboard_min_stream_s: float = 1.0
     rc_connected: bool | None = None
     """An RC receiver with centred sticks and throttle low, as in SITL (None: flavour default:
     ArduCopter SITL has one, PX4 SITL has none). Without it manual modes refuse arming."""

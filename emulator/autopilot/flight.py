@@ -39,7 +39,6 @@ class Flight:
         """MAV_CMD_DO_CHANGE_SPEED ground speed (m/s) for hold and RTL; None: the mode's."""
         self.target: Target | None = None
         """The latest external setpoint (OFFBOARD / GUIDED target)."""
-        self._sp_first_ns: int | None = None
         self._sp_last_ns: int | None = None
         self._limits_key: tuple | None = None
         self._limits: Limits | None = None
@@ -93,10 +92,7 @@ class Flight:
 
     # -- external setpoints ------------------------------------------------------------
     def setpoint_received(self, now: int) -> None:
-        """Track the setpoint stream (for OFFBOARD entry and loss detection)."""
-        gap = self.v.rules.setpoint_loss_s(self.v.params) * NS_PER_S
-        if self._sp_last_ns is None or now - self._sp_last_ns > gap:
-            self._sp_first_ns = now
+        """Note when the latest external setpoint arrived (``now``: ns, vehicle clock)."""
         self._sp_last_ns = now
 
     def setpoint_stream_lost(self, now: int) -> bool:
@@ -105,13 +101,17 @@ class Flight:
         return self._sp_last_ns is None or now - self._sp_last_ns > loss_ns
 
     def offboard_signal_ok(self, now: int) -> bool:
-        """Setpoints fresh (PX4: within COM_OF_LOSS_T) and streaming long enough."""
-        v = self.v
-        if self._sp_last_ns is None or self._sp_first_ns is None:
-            return False
-        fresh = now - self._sp_last_ns <= v.rules.setpoint_loss_s(v.params) * NS_PER_S
-        long_enough = now - self._sp_first_ns >= v.config.offboard_min_stream_s * NS_PER_S
-        return fresh and long_enough
+        """An offboard setpoint arrived within the flavour's loss time (PX4: COM_OF_LOSS_T).
+
+        No minimum streaming time: PX4's commander (v1.14 on,
+        src/modules/commander/HealthAndArmingChecks/checks/offboardCheck.cpp,
+        ``OffboardChecks::checkAndReport``) clears ``offboard_control_signal_lost`` as soon
+        as the latest offboard_control_mode (published on every setpoint) is younger than
+        COM_OF_LOSS_T, so a single setpoint followed by the mode switch is accepted, as
+        MAVSDK's ``set_velocity_ned`` then ``offboard.start()`` expects. The "stream for
+        1 s" of older documentation was a hysteresis since removed.
+        """
+        return not self.setpoint_stream_lost(now)
 
     def target_echo(self) -> tuple | None:
         """POSITION_TARGET_LOCAL_NED fields of the target being flown, or None."""

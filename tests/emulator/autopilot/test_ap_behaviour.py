@@ -35,17 +35,30 @@ def _fly_ardu(v, gcs, alt: float = 3.0):
     assert gcs.run(10, until=lambda: not v.flight.taking_off)
 
 
-def test_px4_offboard_needs_a_second_of_setpoints(lockstep):
+def test_px4_offboard_entry_needs_only_a_fresh_setpoint(lockstep):
+    """PX4's offboardCheck.cpp: OFFBOARD is allowed while the latest offboard setpoint is
+    younger than COM_OF_LOSS_T (1 s); no minimum streaming time (issue 12)."""
     v, gcs = lockstep("px4")
-    assert gcs.set_mode("OFFBOARD") == M.MAV_RESULT_TEMPORARILY_REJECTED
-    gcs.run(0.5, each=lambda: gcs.setpoint(VEL_ONLY))
-    assert gcs.set_mode("OFFBOARD") == M.MAV_RESULT_TEMPORARILY_REJECTED
+    assert v.params["COM_OF_LOSS_T"] == pytest.approx(1.0)
+    assert gcs.set_mode("OFFBOARD") == M.MAV_RESULT_TEMPORARILY_REJECTED  # no setpoint at all
     assert any("OFFBOARD" in m.text for m in gcs.of_type("STATUSTEXT"))
-    gcs.run(0.6, each=lambda: gcs.setpoint(VEL_ONLY))
+    gcs.setpoint(VEL_ONLY)
+    gcs.run(1.1)  # the only setpoint is now older than COM_OF_LOSS_T
+    assert gcs.set_mode("OFFBOARD") == M.MAV_RESULT_TEMPORARILY_REJECTED
+    assert v.mode.name != "OFFBOARD"
+    gcs.setpoint(VEL_ONLY)  # one SET_POSITION_TARGET_LOCAL_NED, then DO_SET_MODE at once
     assert gcs.set_mode("OFFBOARD") == M.MAV_RESULT_ACCEPTED
     assert v.mode.name == "OFFBOARD"
     hb = gcs.run(1.0, each=lambda: gcs.setpoint(VEL_ONLY)) and gcs.of_type("HEARTBEAT")[-1]
     assert hb.custom_mode == 6 << 16 and hb.autopilot == M.MAV_AUTOPILOT_PX4
+
+
+def test_px4_offboard_entry_accepts_a_setpoint_within_com_of_loss_t(lockstep):
+    v, gcs = lockstep("px4")
+    gcs.setpoint(POS_ONLY)
+    gcs.run(0.8)  # 0.8 s old (plus the command's tick): still within COM_OF_LOSS_T = 1 s
+    assert gcs.set_mode("OFFBOARD") == M.MAV_RESULT_ACCEPTED
+    assert v.mode.name == "OFFBOARD"
 
 
 def test_pilot_mode_change_wins_and_setpoints_are_then_ignored(lockstep):
