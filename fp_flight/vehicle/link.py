@@ -47,10 +47,23 @@ from fp_flight.vehicle.offboard import Offboard
 from fp_flight.vehicle.params import ParamSync
 from fp_flight.vehicle.state import LinkEvent, Phase, VehicleState
 from fp_flight.vehicle.telemetry import Handler, Telemetry
-from fp_flight.vehicle.transport import Transport
+from fp_flight.vehicle.transport import Transport, UdpTransport
 
 _NON_VEHICLE_TYPES = {mav.MAV_TYPE_GCS, mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_TYPE_GIMBAL,
                       mav.MAV_TYPE_CAMERA, mav.MAV_TYPE_ADSB}
+
+
+def _drop_partial_frame(parser: mav.MAVLink) -> bool:
+    """Forget the bytes pymavlink holds of a frame not yet complete; True if there were any.
+    After a datagram: a frame cut off at its end never completes and must not swallow the
+    next datagram's frames. Signing state stays."""
+    if parser.buf_len() == 0:  # pymavlink has reset itself (the common case)
+        return False
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = mav.HEADER_LEN_V1 + 2
+    parser.have_prefix_error = False
+    return True
 
 
 class VehicleLink:
@@ -135,7 +148,7 @@ class VehicleLink:
     def finish(self, action: Literal["land", "rtl"] | None = None) -> None:
         """End the flight: land or RTL (``action``; None: what an earlier call asked, else the
         config's ``end_action``) and disarm. In PILOT the pilot stays in charge and no
-        command is sent; if the pilot hands control back, we land."""
+        command is sent; if the pilot hands control back, we land or RTL as asked."""
         if action is not None:
             self._end_action = action
         elif not self._finish_requested:
@@ -171,16 +184,35 @@ class VehicleLink:
     def update(self) -> None:
         """Read everything pending, advance the state machine, send what is due."""
         now = self.clock.now_ns()
-        data = self.transport.recv()
-        if data:
-            for msg in self.mav.parse_buffer(data) or ():
-                self._handle(msg, now)
+        self._receive(now)
         self._check_link(now)
         self.channel.heartbeat(now)
         self._run(now)
 
     # ------------------------------------------------------------- receiving
-    def _handle(self, msg: Any, now: int) -> None:
+    def _receive(self, now: int) -> None:
+        """Byte streams feed the parser as they come. UDP: each datagram is parsed on its
+        own (a frame cut off at its end is dropped, counted in ``bad_messages``), and only
+        a datagram carrying a message of the autopilot we follow (before that: the first
+        heartbeat adopted) decides where we send."""
+        t = self.transport
+        if not isinstance(t, UdpTransport):
+            data = t.recv()
+            if data:
+                for msg in self.mav.parse_buffer(data) or ():
+                    self._handle(msg, now)
+            return
+        for data, addr in t.recv_datagrams():
+            ours = False
+            for msg in self.mav.parse_buffer(data) or ():
+                ours = self._handle(msg, now) or ours
+            if _drop_partial_frame(self.mav):
+                self.stats.bad_messages += 1
+            if ours:
+                t.adopt(addr)
+
+    def _handle(self, msg: Any, now: int) -> bool:
+        """Sort and handle one parsed message; True if it is from the autopilot we fly."""
         mtype = msg.get_type()
         if mtype == "BAD_DATA":
             reason = str(getattr(msg, "reason", ""))
@@ -188,7 +220,7 @@ class VehicleLink:
                 self.stats.unknown_messages += 1
             else:
                 self.stats.bad_messages += 1
-            return
+            return False
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         if mtype == "HEARTBEAT":
             ours = self._adopt_autopilot(msg, src)
@@ -196,13 +228,14 @@ class VehicleLink:
             ours = src == (self.state.system_id, self.channel.target_component)
         if not ours:
             self.stats.foreign_messages += 1
-            return
+            return False
         self.stats.rx_messages += 1
         if self.on_message is not None:
             self.on_message("rx", msg)
         handler = self._handlers.get(mtype)
         if handler is not None:
             handler(msg, now)
+        return True
 
     def _adopt_autopilot(self, msg: Any, src: tuple[int, int]) -> bool:
         """True if this heartbeat comes from the autopilot we fly (locking onto it)."""

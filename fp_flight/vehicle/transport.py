@@ -1,11 +1,15 @@
-"""Byte transports to an autopilot: UDP, TCP, serial, and an in-memory pipe.
+"""Transports to an autopilot: UDP, TCP, serial, and an in-memory pipe.
 
-Every transport is non-blocking: ``recv()`` returns whatever bytes are pending (``b""``
-when none), ``send(data)`` never blocks and never raises for I/O trouble (failures are
-counted in ``stats``). Connection strings are the ones PX4/MAVSDK users know:
+Every transport is non-blocking. Byte streams (TCP, serial, pipe: :class:`StreamTransport`)
+have ``recv()``: whatever bytes are pending (``b""`` when none). UDP (:class:`UdpTransport`)
+hands over whole datagrams with their sender (``recv_datagrams()``), so that a datagram is
+parsed on its own, and replies to the address its user ``adopt()``-ed. ``send(data)`` never
+blocks and never raises for I/O trouble (failures are counted in ``stats``). Connection
+strings are the ones PX4/MAVSDK users know:
 
 - ``udpin://0.0.0.0:14540`` (also ``udp://``, MAVSDK's older spelling): listen on a local
-  port and answer whoever talks to us (PX4 SITL sends to 14540).
+  port and answer the sender the link adopts (the autopilot it follows; PX4 SITL sends to
+  14540).
 - ``udpout://host:port``: send to a remote port, read replies on our ephemeral port.
 - ``tcp://127.0.0.1:5760``: TCP client (ArduPilot SITL); reconnects when the server drops.
 - ``serial:///dev/ttyACM0:921600``: a serial device (raw, 8N1) at the given baud rate.
@@ -29,6 +33,7 @@ from fp_flight.clock import NS_PER_S, Clock, MonotonicClock
 from fp_flight.errors import BadInput
 
 _MAX_DATAGRAM = 65_535
+_MAX_DATAGRAMS_PER_READ = 256  # a flood cannot hold one recv_datagrams() call forever
 _READ_CHUNK = 65_536
 DEFAULT_BAUD = 57_600
 
@@ -44,8 +49,11 @@ class TransportStats:
     reconnects: int = 0
 
 
-class Transport(Protocol):
-    """What :class:`~fp_flight.vehicle.link.VehicleLink` needs from a byte link."""
+Address = tuple[str, int]
+
+
+class StreamTransport(Protocol):
+    """What :class:`~fp_flight.vehicle.link.VehicleLink` needs from a byte stream."""
 
     url: str
     stats: TransportStats
@@ -167,30 +175,33 @@ class PipeTransport:
         self.closed = True
 
 
-class _UdpBase:
+class UdpTransport:
+    """A UDP socket: datagrams in with their senders, out to one adopted peer."""
+
     def __init__(self, url: str) -> None:
         self.url = url
         self.stats = TransportStats()
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setblocking(False)
-        self.peer: tuple[str, int] | None = None
+        self.peer: Address | None = None
 
-    def recv(self) -> bytes:
-        chunks = []
-        while True:
+    def recv_datagrams(self) -> list[tuple[bytes, Address]]:
+        """The pending datagrams (at most 256), oldest first, each with its sender. Does not
+        change where we send: see :meth:`adopt`."""
+        got: list[tuple[bytes, Address]] = []
+        while len(got) < _MAX_DATAGRAMS_PER_READ:
             try:
                 data, addr = self.sock.recvfrom(_MAX_DATAGRAM)
             except (BlockingIOError, InterruptedError):
                 break
             except OSError:  # e.g. ECONNREFUSED reported for an earlier datagram
                 continue
-            self._heard(addr)
-            chunks.append(data)
-        data = b"".join(chunks)
-        self.stats.bytes_in += len(data)
-        return data
+            self.stats.bytes_in += len(data)
+            got.append((data, addr))
+        return got
 
-    def _heard(self, addr: tuple[str, int]) -> None:
+    def adopt(self, addr: Address) -> None:
+        """Send to ``addr`` from now on (udpin; udpout keeps its fixed remote)."""
         self.peer = addr
 
     def send(self, data: bytes) -> None:
@@ -212,8 +223,8 @@ class _UdpBase:
         return int(self.sock.getsockname()[1])
 
 
-class UdpInTransport(_UdpBase):
-    """Listen on ``host:port``; reply to the address the last datagram came from."""
+class UdpInTransport(UdpTransport):
+    """Listen on ``host:port``; reply to the address adopted (none until then)."""
 
     def __init__(self, url: str, host: str, port: int) -> None:
         super().__init__(url)
@@ -224,7 +235,7 @@ class UdpInTransport(_UdpBase):
             raise
 
 
-class UdpOutTransport(_UdpBase):
+class UdpOutTransport(UdpTransport):
     """Send to ``host:port`` from an ephemeral port; read whatever comes back."""
 
     def __init__(self, url: str, host: str, port: int) -> None:
@@ -232,7 +243,7 @@ class UdpOutTransport(_UdpBase):
         self.sock.bind(("0.0.0.0", 0))
         self.peer = (socket.gethostbyname(host), port)
 
-    def _heard(self, addr: tuple[str, int]) -> None:
+    def adopt(self, addr: Address) -> None:
         """The remote is fixed: replies never redirect our output."""
 
 
@@ -394,3 +405,7 @@ class SerialTransport:
 
     def close(self) -> None:
         os.close(self.fd)
+
+
+Transport = StreamTransport | UdpTransport
+"""Any transport :func:`open_transport` returns (or a :class:`PipeTransport`)."""

@@ -76,7 +76,17 @@ def test_pipe_pair_carries_bytes_in_order():
     assert a.stats.send_errors == 1
 
 
-def test_udpin_answers_the_last_sender():
+def _datagrams(t, want: int = 1) -> list:
+    got: list = []
+    for _ in range(2000):
+        got += t.recv_datagrams()
+        if len(got) >= want:
+            break
+        os.sched_yield()
+    return got
+
+
+def test_udpin_hands_over_datagrams_and_answers_only_the_adopted_sender():
     t = open_transport("udpin://127.0.0.1:0")
     port = t.local_port
     t.send(b"nobody yet")
@@ -84,14 +94,13 @@ def test_udpin_answers_the_last_sender():
     peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     peer.bind(("127.0.0.1", 0))
     peer.settimeout(2.0)
-    peer.sendto(b"hello", ("127.0.0.1", port))
-    data = b""
-    for _ in range(200):
-        data = t.recv()
-        if data:
-            break
-        os.sched_yield()
-    assert data == b"hello"
+    peer.sendto(b"hel", ("127.0.0.1", port))
+    peer.sendto(b"lo", ("127.0.0.1", port))
+    got = _datagrams(t, 2)
+    assert got == [(b"hel", peer.getsockname()), (b"lo", peer.getsockname())]  # not joined
+    t.send(b"not adopted yet")
+    assert t.stats.dropped_no_peer == 2  # hearing a sender does not redirect our output
+    t.adopt(got[0][1])
     t.send(b"reply")
     assert peer.recvfrom(100)[0] == b"reply"
     peer.close()
@@ -107,12 +116,11 @@ def test_udpout_sends_to_the_remote():
     data, addr = server.recvfrom(100)
     assert data == b"ping"
     server.sendto(b"pong", addr)
-    got = b""
-    for _ in range(2000):
-        got += t.recv()
-        if got:
-            break
-    assert got == b"pong"
+    got = _datagrams(t)
+    assert [d for d, _ in got] == [b"pong"]
+    t.adopt(("127.0.0.1", 9))  # the remote is fixed
+    t.send(b"again")
+    assert server.recvfrom(100)[0] == b"again"
     server.close()
     t.close()
 
