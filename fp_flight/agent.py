@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 import threading
+import traceback
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -91,8 +92,7 @@ class AgentStatus:
     max_accel_cmd: float = 0.0
     path_length: float = 0.0
     watchdog: str = "ok"  # the scan watchdog's state (fp_flight.scan_watchdog)
-    watchdog_trips: int = 0  # holds it began
-    odometry_reseeds: int = 0  # LiDAR odometry restarted at the autopilot's pose
+    worker_error: str | None = None  # why the perception/planning thread stopped, if it did
 
 
 class Agent:
@@ -174,7 +174,9 @@ class Agent:
         self.watchdog = ScanWatchdog(mission.watchdog)
         self._hold: tuple[np.ndarray, float] | None = None  # autopilot frame (m, deg)
         self._hold_rests = False  # the hold is where the drone came to rest
-        self._reseeded = False  # the LiDAR odometry was re-seeded in this hold
+        self._reseeded_trip = 0  # the watchdog trip whose hold re-seeded the odometry
+        self._worker_traceback = ""
+        self._worker_failed = False  # its failure was acted on (logged, landing)
 
     def attach_comms(self, comms: TeamComms) -> None:
         """Share map deltas, status, targets and viewpoints with the team through
@@ -202,12 +204,15 @@ class Agent:
             yaw = math.radians(st.yaw_deg)
             self.autopilot_poses.add(now, st.position, yaw)
             self._pose = pose_matrix(st.position, yaw)
+        if self.status.worker_error is not None and not self._worker_failed:
+            self._fail_safe(now)
         ready = self.link.phase == Phase.READY
-        if ready and not self._was_ready:
+        if ready and not self._was_ready:  # first control, or back from a pilot / link loss
             st = self.link.state
             self.limiter.reset(st.position, st.yaw_deg, now)
             self._next_plan_ns = now
             self._hold = None
+            self._trajectory = None  # one from before would pull the drone back along it
         self._was_ready = ready
         if not self.background:
             self._think(now, ready)
@@ -240,14 +245,30 @@ class Agent:
 
     def _work(self) -> None:
         """Real flights: perception and planning beside the control loop, so setpoints keep
-        streaming at the setpoint rate while a scan registers or a mixture fits."""
-        with threadpool_limits(limits=1):
-            while not self._stop.is_set():
-                if not self._think(self.clock.now_ns(), self.link.phase == Phase.READY):
-                    self._stop.wait(0.005)
+        streaming at the setpoint rate while a scan registers or a mixture fits. If it
+        fails, the control loop holds and lands (:meth:`_fail_safe`)."""
+        try:
+            with threadpool_limits(limits=1):
+                while not self._stop.is_set():
+                    if not self._think(self.clock.now_ns(), self.link.phase == Phase.READY):
+                        self._stop.wait(0.005)
+        except Exception as err:  # noqa: BLE001 - the control loop lands the drone
+            self._worker_traceback = traceback.format_exc()
+            self.status.worker_error = f"{type(err).__name__}: {err}"
+
+    def _fail_safe(self, now: int) -> None:
+        """The perception/planning thread died: log why, stop following the plan (the
+        setpoint becomes a hold where the drone is) and land."""
+        self._worker_failed = True
+        self._trajectory = None
+        if self.log is not None:
+            self.log.event(now, "error", "perception/planning stopped, landing: "
+                           f"{self._worker_traceback or self.status.worker_error}")
+        self.link.finish()
 
     def finish(self) -> None:
-        """End the flight: land (or RTL, per the link's config) and stop thinking."""
+        """End the flight: land or RTL (the link's end action, or what was asked before,
+        e.g. by the scan watchdog) and stop thinking."""
         self.link.finish()
         self.close()
 
@@ -293,14 +314,15 @@ class Agent:
         ran on without scans, is lost (it locks on a wrong pose a few scans later); start
         it afresh at the autopilot's pose, shifted into the map frame by the last measured
         gap (the drone is at rest). True if it was re-seeded."""
-        if self.autopilot_poses is not None or not self.watchdog.holding or self._reseeded:
+        if (self.autopilot_poses is not None or not self.watchdog.holding
+                or self._reseeded_trip == self.watchdog.trips):
             return False
-        self._reseeded = True
+        self._reseeded_trip = self.watchdog.trips  # the trip itself, not a flag the control
+        # thread resets: a scan handled between the trip and the reset would skip re-seeding
         st = self.link.state
         p = np.asarray(st.position, dtype=float) - self.autopilot_frame.target
         self.odometry = LidarOdometry(self._odometry_config, pose_matrix(
             p, math.radians(st.yaw_deg)) @ self.T_body_sensor)
-        self.status.odometry_reseeds += 1
         if self.log is not None:
             self.log.event(self.clock.now_ns(), "info", "scan watchdog: a scan again; "
                            f"odometry re-seeded at the autopilot's pose {np.round(p, 2)} m")
@@ -320,10 +342,9 @@ class Agent:
         self.status.watchdog = self.watchdog.state
         if ev is None:
             return
-        self.status.watchdog_trips = self.watchdog.trips
         text = ev.text
         if ev.action == "hold":
-            self._hold, self._reseeded = None, False
+            self._hold = None
             st = self.scans.stats
             text += (f"; scan source: {st.scans} scans, {st.dropped} dropped "
                      f"({st.outliers} outliers, {st.late} late, {st.corrupt} corrupt), "

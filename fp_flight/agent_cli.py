@@ -115,6 +115,8 @@ class FlyEnding:
         st = self.agent.link.state
         if signal_name is not None:
             return f"stopped by {signal_name}"
+        if self.agent.status.worker_error is not None:
+            return f"perception/planning failed ({self.agent.status.worker_error})"
         if self.agent.status.exploring_done:
             return "explored everything reachable"
         if self.agent.status.watchdog in ("landing", "rtl"):

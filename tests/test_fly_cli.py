@@ -340,7 +340,8 @@ class _Link:
 
 def _ending(link: _Link, clock: ManualClock) -> tuple[FlyEnding, list[str]]:
     finished: list[str] = []
-    agent = SimpleNamespace(link=link, status=SimpleNamespace(exploring_done=False, watchdog="ok"),
+    agent = SimpleNamespace(link=link, status=SimpleNamespace(exploring_done=False, watchdog="ok",
+                                                            worker_error=None),
                             finish=lambda: finished.append(link.state.phase))
     return FlyEnding(agent, clock, 60.0), finished
 
