@@ -17,6 +17,7 @@ also logged as an event.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import sys
@@ -176,21 +177,27 @@ def fly(args: argparse.Namespace) -> int:
     peers = [_hostport(p, "--peers") for p in args.peers]
     team_key = team_key_from(args.team_key_file, os.environ) if peers else None
     clock = MonotonicClock()
-    transport = open_transport(args.connect)
-    scans = open_scan_source(args.lidar)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    log = open_log(out / f"{mission.name}-uav{args.id}.mcap", mission, "fly",
-                   Path(args.mission).read_text(encoding="utf-8"), drone=args.id,
-                   connect=args.connect, overrides=" ".join(args.overrides))
-    agent = build_agent(mission, args.id, transport, scans, clock, log, background=True)
-    if team_key is not None:
-        try:
-            comms = comms_for_mission(mission, args.id, team_key, listen, peers, clock,
-                                      agent.map)
-        except OSError as err:
-            raise BadInput(f"--listen {listen[0]}:{listen[1]}: {err.strerror}") from None
-        agent.attach_comms(comms)
+    with contextlib.ExitStack() as opened:  # closed at once if setting up fails
+        transport = open_transport(args.connect)
+        opened.callback(transport.close)
+        scans = open_scan_source(args.lidar)
+        opened.callback(scans.close)
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        log = open_log(out / f"{mission.name}-uav{args.id}.mcap", mission, "fly",
+                       Path(args.mission).read_text(encoding="utf-8"), drone=args.id,
+                       connect=args.connect, overrides=" ".join(args.overrides))
+        opened.callback(log.close)
+        agent = build_agent(mission, args.id, transport, scans, clock, log, background=True)
+        if team_key is not None:
+            try:
+                comms = comms_for_mission(mission, args.id, team_key, listen, peers, clock,
+                                          agent.map)
+            except OSError as err:
+                raise BadInput(f"--listen {listen[0]}:{listen[1]}: {err.strerror}") from None
+            opened.callback(comms.close)
+            agent.attach_comms(comms)
+        resources = opened.pop_all()
 
     end = FlyEnding(agent, clock, mission.success.time_limit)
     period = 1.0 / mission.limits.setpoint_rate
@@ -212,9 +219,7 @@ def fly(args: argparse.Namespace) -> int:
     finally:
         try:
             agent.close()
-            scans.close()
-            transport.close()
-            log.close()
+            resources.close()  # the team link, the log, the scan source, the transport
         finally:
             print(line, file=sys.stderr)
     return 0 if agent.status.exploring_done and end.crash is None else 1

@@ -125,6 +125,26 @@ def test_fly_with_peers_refuses_to_start_without_a_team_key(tmp_path: Path) -> N
 
 
 @pytest.mark.timeout(60)
+def test_fly_setup_failure_closes_what_it_opened(tmp_path: Path) -> None:
+    """A team link that cannot bind (its port taken) is bad input, and the log opened
+    before it is closed whole (readable to the end), not left unfinished."""
+    mission = tmp_path / "m.toml"
+    mission.write_text(MISSION)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        port = taken.getsockname()[1]
+        p = _fly("--connect", "udpin://127.0.0.1:0", "--lidar", "udp://127.0.0.1:0",
+                 "--peers", "127.0.0.1:7601", "--listen", f"127.0.0.1:{port}", "--id", "0",
+                 "--mission", str(mission), "--out", str(tmp_path),
+                 env={**os.environ, "FP_FLIGHT_TEAM_KEY": "a-team-key-of-32-bytes-for-tests"})
+        _, err = p.communicate(timeout=50)
+    assert p.returncode == 2 and len(err.strip().splitlines()) == 1 and "--listen" in err, err
+    reader = LogReader(tmp_path / "fly-cli-uav0.mcap")
+    assert [m.topic for m in reader.messages({"/mission"})] == ["/mission"]
+    assert not reader.truncated
+
+
+@pytest.mark.timeout(60)
 @pytest.mark.parametrize("args, names", [
     (["--connect", "bogus://nowhere", "--lidar", "udp://127.0.0.1:0"], "bogus://nowhere"),
     (["--connect", "udpin://127.0.0.1:0", "--lidar", "ftp://x"], "ftp://x"),

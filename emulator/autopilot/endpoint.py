@@ -69,17 +69,10 @@ class Endpoint:
         """The messages in one datagram, parsed on its own: a frame cut off at its end is
         dropped and counted (``truncated``), never completed by the next datagram. ``link``
         keeps the signing state (stream timestamps) shared by every sender on the link."""
-        c = self._counters
-        c.rx_datagrams += 1
-        c.rx_bytes += len(data)
-        parser = self._parser(link)
-        try:
-            msgs = parser.parse_buffer(data) or ()
-        except Exception:  # noqa: BLE001 - robust parsing should not raise; never let it out
-            c.malformed += 1
-            msgs = ()
-        if drop_partial_frame(parser):
-            c.truncated += 1
+        self._counters.rx_datagrams += 1
+        msgs = self.parse(data, link)
+        if drop_partial_frame(self._parser(link)):
+            self._counters.truncated += 1
         return msgs
 
     def accept(self, m: M.MAVLink_message) -> bool:

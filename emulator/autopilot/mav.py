@@ -8,6 +8,7 @@ frame the emulator sends is MAVLink 2.
 from __future__ import annotations
 
 import hashlib
+import hmac
 import os
 import struct
 
@@ -60,7 +61,7 @@ class Codec(mavlink.MAVLink):
         s = self.signing
         h = hashlib.sha256(s.secret_key)
         h.update(msgbuf[:-6])
-        if h.digest()[:6] != msgbuf[-6:]:
+        if not hmac.compare_digest(h.digest()[:6], bytes(msgbuf[-6:])):
             return False
         tlow, thigh = self.mav_sign_unpacker.unpack(msgbuf[-12:-6])
         timestamp = tlow + (thigh << 32)
