@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -67,10 +67,6 @@ class DroneCounters:
     autopilot_dropped: dict[str, int] = field(default_factory=dict)
 
 
-_SCAN_NOT_DROPPED = ("scans", "datagrams", "resyncs")
-"""``ScanSourceStats`` fields that count what was received (or followed), not dropped."""
-
-
 def _autopilot_dropped(vehicle: Vehicle) -> dict[str, int]:
     c = vehicle.counters
     return {k: int(getattr(c, k)) for k in ("junk_bytes", *c.DROPPED)}
@@ -87,8 +83,7 @@ def counters_of(drone: int, comms: TeamComms | None, scans: ScanSource, link: Ve
     ls = link.stats
     return DroneCounters(
         drone=drone, links=links,
-        scan_dropped={f.name: int(getattr(st, f.name)) for f in fields(st)
-                      if f.name not in _SCAN_NOT_DROPPED},
+        scan_dropped=st.drops(),
         mavlink_dropped={"bad": ls.bad_messages, "unknown": ls.unknown_messages},
         autopilot_dropped=_autopilot_dropped(vehicle))
 

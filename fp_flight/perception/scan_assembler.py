@@ -132,11 +132,18 @@ class ScanSourceStats:
     nonfinite_points: int = 0
     errors: int = 0
 
+    DROPPED = ("corrupt", "foreign", "duplicate", "late", "incomplete", "outliers",
+               "overflow", "errors")
+    """The fields that count datagrams, messages or scans dropped (NaN points are not)."""
+
     @property
     def dropped(self) -> int:
         """Datagrams/messages/scans dropped for any reason (not counting NaN points)."""
-        return (self.corrupt + self.foreign + self.duplicate + self.late + self.incomplete
-                + self.outliers + self.overflow)
+        return sum(getattr(self, name) for name in self.DROPPED)
+
+    def drops(self) -> dict[str, int]:
+        """What was dropped, by reason, plus the NaN/inf points removed."""
+        return {name: getattr(self, name) for name in (*self.DROPPED, "nonfinite_points")}
 
 
 def finite_scan(stats: ScanSourceStats, stamp_ns: int, xyzt: np.ndarray, drone: int) -> Scan:
