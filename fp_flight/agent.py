@@ -31,12 +31,12 @@ from __future__ import annotations
 import math
 import threading
 import traceback
-from dataclasses import dataclass, field
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
 from fp_flight.agent_log import AgentLog
+from fp_flight.agent_status import AgentStatus
 from fp_flight.clock import NS_PER_S, Clock
 from fp_flight.comms import PeerKind, TeamComms, agent_status
 from fp_flight.control.autopilot_frame import AutopilotFrame
@@ -69,30 +69,6 @@ SAME_TARGET_RADIUS = 0.3
 COMMS_LOG_PERIOD_NS = NS_PER_S
 HOLD_AT_REST = 0.05
 """A drone holding for the scan watchdog is at rest below this speed (m/s)."""
-
-
-@dataclass
-class AgentStatus:
-    """What the agent knows of itself, for logs, summaries and peers."""
-
-    position: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    yaw_deg: float = 0.0
-    phase: str = Phase.CONNECTING.value
-    n_frontiers: int = 0
-    n_viewpoints: int = 0
-    target: np.ndarray | None = None
-    exploring_done: bool = False
-    scans: int = 0
-    odometry_failures: int = 0
-    separation_held: int = 0  # control ticks a separation push was dropped near obstacles
-    plans: int = 0
-    plan_latency_ms: list[float] = field(default_factory=list)
-    fp_latency_ms: list[float] = field(default_factory=list)
-    max_speed_cmd: float = 0.0
-    max_accel_cmd: float = 0.0
-    path_length: float = 0.0
-    watchdog: str = "ok"  # the scan watchdog's state (fp_flight.scan_watchdog)
-    worker_error: str | None = None  # why the perception/planning thread stopped, if it did
 
 
 class Agent:
