@@ -15,7 +15,6 @@ Usage: .venv/bin/python benchmarks/realtime.py [--quick]
 from __future__ import annotations
 
 import argparse
-import socket
 import statistics
 import threading
 import time
@@ -27,23 +26,9 @@ from emulator.autopilot.server import ServeOptions, Server
 from emulator.clock import NS_PER_S, SimClock
 from emulator.lidar_service import Home, LidarService, WorldSetup
 from emulator.observed_volume import ObservedVolume
+from emulator.ports import free_port_base
 from emulator.sensors import LidarConfig
 from emulator.world import make_world
-
-
-def _free_udp_base(n: int) -> int:
-    for base in range(41000, 60000, 97):
-        try:
-            socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-            for i, s in enumerate(socks):
-                s.bind(("127.0.0.1", base + i))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise OSError("no free ports")
 
 
 def per_sweep(world, points: int, repeats: int) -> tuple[float, float]:
@@ -53,7 +38,7 @@ def per_sweep(world, points: int, repeats: int) -> tuple[float, float]:
     while world.collides(np.array([start.x, start.y, 1.0]), 1.0):
         start = Home(start.x + 0.5, start.y, 1.0)
     setup = WorldSetup(world, [start], LidarConfig(points=points, no_return=True),
-                       scan_base_port=_free_udp_base(1))
+                       scan_base_port=free_port_base(1))
     clock = SimClock()
     v = [Vehicle(c, clock) for c in setup.vehicle_configs("px4")]
     vol = ObservedVolume(truth, 10.0)
@@ -79,8 +64,8 @@ def serve_load(world, n: int, seconds: float) -> tuple[float, int, float]:
     xy = world.clear_starts(n, spacing=2.0, near=(5.0, 5.0))
     setup = WorldSetup(world, [Home(x, y, 1.0) for x, y, _, _ in xy],
                        LidarConfig(points=20_000, no_return=True),
-                       scan_base_port=_free_udp_base(n))
-    server = Server(ServeOptions(vehicles=n, base_port=_free_udp_base(n), status_interval=0,
+                       scan_base_port=free_port_base(n))
+    server = Server(ServeOptions(vehicles=n, base_port=free_port_base(n), status_interval=0,
                                  quiet=True, duration=seconds),
                     configs=setup.vehicle_configs("px4"))
     service = LidarService(setup, server.fleet.vehicles, server.clock)

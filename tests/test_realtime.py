@@ -242,24 +242,24 @@ def test_realtime_watch_ends_on_collision_and_time_limit(tmp_path: Path) -> None
     from emulator.harness.realtime import (
         _Agent,
         _Emulator,
-        _free_base,
         _stop_agents,
         _Truth,
         _watch,
     )
     from emulator.harness.setup import setup_mission
+    from emulator.ports import free_port_base
     from fp_flight.logging import LogWriter
     from fp_flight.mission import mission_from_dict
 
     mission = mission_from_dict({  # home on a 1 m platform, where the LiDAR sees
         "world": {"size": [12.0, 12.0]}, "team": {"starts": [{"x": 1.0, "y": 1.0, "z": 1.0}]},
         "sensor": {"points": 500}, "success": {"time_limit": 2.0}})
-    setup = setup_mission(mission, _free_base(1, 1, socket.SOCK_DGRAM)).emulator
+    setup = setup_mission(mission, free_port_base(1, 1, socket.SOCK_DGRAM)).emulator
     truth_grid = setup.world.ground_truth(mission.map.voxel)
     idle = [sys.executable, "-c", "import time; time.sleep(60)"]
     for crash in (False, True):
         truth = _Truth([ObservedVolume(truth_grid, mission.sensor.range)])
-        emu = _Emulator(setup, "px4", _free_base(1, 1, socket.SOCK_DGRAM), 0, truth)
+        emu = _Emulator(setup, "px4", free_port_base(1, 1, socket.SOCK_DGRAM), 0, truth)
         agents = [_Agent(0, subprocess.Popen(idle), tmp_path / "none.mcap", tmp_path / "c")]
         log = LogWriter(tmp_path / f"truth-{crash}.mcap")
         emu.start()

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import os
 import queue
-import random
 import secrets
 import signal
 import socket
@@ -54,6 +53,7 @@ from emulator.harness.setup import setup_mission
 from emulator.harness.summary import MissionSummary, counters_from_log, latency_stats, log_truth
 from emulator.lidar_service import LidarService, WorldSetup
 from emulator.observed_volume import ObservedVolume, team_coverage
+from emulator.ports import free_port_base
 from fp_flight.comms import ENV_TEAM_KEY
 from fp_flight.logging import LogReader, LogWriter, topics
 from fp_flight.mission import Mission
@@ -69,7 +69,6 @@ LANDED_GRACE_S = 5
 running (an autopilot failsafe or a pilot ended the flight) before the run ends."""
 TRUTH_BACKLOG_S = 2.0
 """Sweeps queued for truth marking beyond this many seconds' worth are warned about."""
-PORT_RANGE = (20_000, 60_000)
 
 
 @dataclass
@@ -123,26 +122,6 @@ class _PathLength:
             if not t.landed:
                 self.metres[i] += float(np.linalg.norm(p - self._last[i]))
             self._last[i] = p
-
-
-def _free_base(n: int, stride: int, kind: int) -> int:
-    """A port P with P + stride * i (i < n) free on 127.0.0.1 for ``kind`` sockets."""
-    rng = random.Random()
-    for _ in range(200):
-        base = rng.randrange(PORT_RANGE[0], PORT_RANGE[1] - stride * n)
-        socks = []
-        try:
-            for i in range(n):
-                s = socket.socket(socket.AF_INET, kind)
-                socks.append(s)
-                s.bind(("127.0.0.1", base + stride * i))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise OSError("no free port range on 127.0.0.1")
 
 
 def _udp_bound(port: int) -> bool:
@@ -292,12 +271,12 @@ def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> Miss
     out_dir.mkdir(parents=True, exist_ok=True)
     n, flavor = mission.team.count, mission.team.flavor
     rules = rules_for(flavor)
-    ms = setup_mission(mission, _free_base(n, 1, socket.SOCK_DGRAM))
+    ms = setup_mission(mission, free_port_base(n, 1, socket.SOCK_DGRAM))
     mission, setup = ms.mission, ms.emulator
     truth = _Truth([ObservedVolume(setup.world.ground_truth(mission.map.voxel),
                                    mission.sensor.range) for _ in range(n)])
     kind = socket.SOCK_DGRAM if rules.transport == "udp" else socket.SOCK_STREAM
-    mav_base = _free_base(n, rules.port_stride, kind)
+    mav_base = free_port_base(n, rules.port_stride, kind)
     mission_file = out_dir / f"{mission.name}.mission.toml"
     _write_mission(mission, mission_file)
     team_key = secrets.token_hex(32)

@@ -4,7 +4,6 @@ MAVLink bytes to an in-process Vehicle, and free-port pickers for socket tests."
 from __future__ import annotations
 
 import math
-import random
 import socket
 
 from emulator.autopilot import Vehicle
@@ -16,6 +15,7 @@ from emulator.autopilot.mav import (
     signing_secret,
 )
 from emulator.clock import SimClock
+from emulator.ports import free_port_base
 
 M = mavlink
 NAN = math.nan
@@ -94,28 +94,9 @@ class Gcs:
 
 def free_udp_ports(n: int) -> int:
     """A base port with n consecutive free UDP ports on 127.0.0.1."""
-    return _free_ports(n, 1, socket.SOCK_DGRAM)
+    return free_port_base(n, 1, socket.SOCK_DGRAM)
 
 
 def free_tcp_ports(n: int) -> int:
     """A base port with n free TCP ports at base + 10 i on 127.0.0.1."""
-    return _free_ports(n, 10, socket.SOCK_STREAM)
-
-
-def _free_ports(n: int, stride: int, kind: int) -> int:
-    rng = random.Random()
-    for _ in range(200):
-        base = rng.randrange(20000, 60000 - stride * n)
-        socks = []
-        try:
-            for i in range(n):
-                s = socket.socket(socket.AF_INET, kind)
-                socks.append(s)
-                s.bind(("127.0.0.1", base + stride * i))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free ports")
+    return free_port_base(n, 10, socket.SOCK_STREAM)
