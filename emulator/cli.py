@@ -93,9 +93,11 @@ def _parser() -> argparse.ArgumentParser:
     sensors.add_argument("--duration", type=float, default=None,
                          help="stop after this many wall seconds (default: run until ^C)")
 
-    bench = sub.add_parser("bench", help="run the paper's experiment grid (Table I, Fig. 6)")
-    bench.add_argument("action", choices=["table1", "paper"],
-                       help="table1: a forest per seed, LiDAR for all; paper: the paper setup")
+    bench = sub.add_parser("bench", help="run the paper's experiment grid (Table I, Fig. 6) "
+                           "or its K-means ablation")
+    bench.add_argument("action", choices=["table1", "paper", "ablation"],
+                       help="table1: a forest per seed, LiDAR for all; paper: the paper setup; "
+                       "ablation: DP-GMM vs hard K-means, 2 drones, hall + the four forests")
     bench.add_argument("--densities", nargs="+", default=["sparse", "mid", "dense", "multi"])
     bench.add_argument("--teams", nargs="+", type=int, default=[1, 3, 4, 6, 8, 10])
     bench.add_argument("--planners", nargs="+", default=["fame", "froshe"])
@@ -113,6 +115,9 @@ def _parser() -> argparse.ArgumentParser:
                        metavar="KEY=VALUE", nargs="+")
     bench.add_argument("--time-limit", type=float, default=None, help="sim s per run")
     bench.add_argument("--quiet", action="store_true", help="no progress bar")
+    from emulator.harness.bench_ablation_args import add_ablation_arguments
+
+    add_ablation_arguments(bench)
     return p
 
 
@@ -124,6 +129,10 @@ def main(argv: list[str] | None = None) -> int:
             from emulator.serve_cli import serve_cli
 
             return serve_cli(args)
+        if args.command == "bench" and args.action == "ablation":
+            from emulator.harness.bench_ablation import ablation_cli
+
+            return ablation_cli(args)
         if args.command == "bench":
             from emulator.harness.bench import bench_cli
 
