@@ -1,7 +1,9 @@
 """Latency of Frontier Prioritization: one ``prioritize`` call and the information gain.
 
     .venv/bin/python benchmarks/fp_latency.py [--reps 30] [--paper-budget 20] [--quick]
-        [--gain-only]
+        [--gain-only] [--sizes N ...]
+    .venv/bin/python benchmarks/fp_latency.py --ablation hall [--csv CSV]
+    .venv/bin/python benchmarks/fp_latency.py --dpgmm LOG.mcap ... --kmeans LOG.mcap ...
 
 Part 1, one table: median / p95 / first (cold) call of ``FrontierPrioritizer.prioritize`` for
 N = 50 ... 5000 viewpoints in a few blobs, for the DP-GMM paper setting (N // 2 bound, cold
@@ -18,6 +20,13 @@ synthetic, partially explored 50 m x 50 m x 2 m forest (0.2 m voxels): the one D
 (0.4 m blocks) plus the gains, and the stages inside them (pooling, obstacle inflation by
 the 0.75 m clearance of the table-1 missions, unknown blocks, visibility), in CPU ms
 (process time: a busy shared machine inflates wall time, not this).
+
+Part 3 (``--ablation ENV`` or ``--dpgmm/--kmeans LOGS``, nothing is run): the paper's Fig.
+"ComputationLoad" from the K-means ablation's logs (``fp-emulator bench ablation``, whose
+CSV names them): every ``/uav{i}/fp`` step's latency (the ``prioritize`` call: clustering +
+P(k_c, I | xi)) of both drones, by the team's true coverage at the step (deciles), and by
+the step's viewpoint count (bins doubling in size), DP-GMM (fast setting) next to K-means
+(K fixed). Latencies are wall ms inside lockstep missions on the shared machine.
 
 Targets (fast setting, one core): <= 25 ms at N = 500, <= 150 ms at N = 5000, <= 2x K-means;
 gain at N = 500 <= 50 ms.
@@ -162,6 +171,66 @@ def gain_benchmark(n: int = 500, reps: int = 7) -> None:
         f"{name} {_cpu_ms(fn, 7)[0]:.1f}" for name, fn in stages.items()))
 
 
+COVERAGE_BINS = np.linspace(0.0, 1.0, 11)
+VIEWPOINT_BINS = np.array([0, 25, 50, 100, 200, 400, 800, 1600, 3200, 10**9])
+
+
+def _stats(x: np.ndarray) -> str:
+    if x.size == 0:
+        return f"{'-':>5} {'-':>7} {'-':>7}"
+    return f"{x.size:5d} {np.median(x):7.1f} {np.percentile(x, 95):7.1f}"
+
+
+def ablation_logs(env: str, csv_path: Path) -> dict[str, list[Path]]:
+    """The logs of ``env``'s runs in the ablation CSV, per clustering (rows not errors)."""
+    from emulator.harness.bench_ablation import ROOT, done_rows, read_rows
+
+    out: dict[str, list[Path]] = {"dpgmm": [], "kmeans": []}
+    for (e, _seed, clustering, _sensor), r in sorted(done_rows(read_rows(csv_path)).items()):
+        if e == env and r.get("log"):
+            out[clustering].append(ROOT / r["log"])
+    return out
+
+
+def load_table(logs: dict[str, list[Path]]) -> None:
+    """Latency (ms: steps, median, p95) by coverage decile and by viewpoint count, DP-GMM
+    next to K-means, from the runs' logs."""
+    from emulator.harness.bench_ablation import fp_steps
+
+    steps = {}
+    for name, paths in logs.items():
+        parts = [fp_steps(p) for p in paths]
+        steps[name] = {k: np.concatenate([s[k] for s in parts]) if parts else np.zeros(0)
+                       for k in ("latency_ms", "coverage", "n_viewpoints")}
+        print(f"{name}: {len(paths)} log(s), {steps[name]['latency_ms'].size} FP steps: "
+              + ", ".join(str(p) for p in paths))
+    dp, km = steps["dpgmm"], steps["kmeans"]
+    head = f"{'':>13} | {'DP-GMM: steps median p95':>25} | {'K-means: steps median p95':>25}"
+    print("\nFP latency (ms) by the team's true coverage at the step")
+    print(f"{'coverage':>13}" + head[13:])
+    for lo, hi in zip(COVERAGE_BINS[:-1], COVERAGE_BINS[1:], strict=True):
+        last = hi >= 1.0
+
+        def sel(s: dict, lo: float = lo, hi: float = hi, last: bool = last) -> np.ndarray:
+            c = s["coverage"]
+            m = (c >= lo) & ((c <= hi) if last else (c < hi))
+            return s["latency_ms"][m]
+        print(f"{f'{lo:.0%}-{hi:.0%}':>13} | {_stats(sel(dp)):>25} | {_stats(sel(km)):>25}")
+    print(f"{'all':>13} | {_stats(dp['latency_ms']):>25} | {_stats(km['latency_ms']):>25}")
+    print("\nFP latency (ms) by the step's viewpoint count N; DP-GMM / K-means: ratio of "
+          "medians")
+    print(f"{'N':>13}" + head[13:] + " | DP/KM")
+    for lo, hi in zip(VIEWPOINT_BINS[:-1], VIEWPOINT_BINS[1:], strict=True):
+        d = dp["latency_ms"][(dp["n_viewpoints"] >= lo) & (dp["n_viewpoints"] < hi)]
+        k = km["latency_ms"][(km["n_viewpoints"] >= lo) & (km["n_viewpoints"] < hi)]
+        if d.size == 0 and k.size == 0:
+            continue
+        ratio = (f"{np.median(d) / np.median(k):5.2f}" if d.size and k.size
+                 and np.median(k) > 0 else "    -")
+        label = f"{lo}-{hi - 1}" if hi < 10**9 else f">={lo}"
+        print(f"{label:>13} | {_stats(d):>25} | {_stats(k):>25} | {ratio}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--reps", type=int, default=30, help="calls per N and setting")
@@ -169,10 +238,29 @@ def main() -> None:
                     help="seconds of paper-setting calls per N (at least one call)")
     ap.add_argument("--quick", action="store_true", help="N <= 1000 only, 10 calls")
     ap.add_argument("--gain-only", action="store_true", help="part 2 only")
+    ap.add_argument("--sizes", type=int, nargs="+", default=None,
+                    help="part 1: viewpoint counts N (default 50 200 500 1000 2000 5000)")
+    ap.add_argument("--ablation", default=None, metavar="ENV",
+                    help="part 3 only: the ablation CSV's runs of ENV (e.g. hall)")
+    ap.add_argument("--csv", type=Path, default=None,
+                    help="part 3: the ablation CSV (default benchmarks/results/"
+                    "ablation_runs.csv)")
+    ap.add_argument("--dpgmm", type=Path, nargs="+", default=[], help="part 3: DP-GMM logs")
+    ap.add_argument("--kmeans", type=Path, nargs="+", default=[], help="part 3: K-means logs")
     args = ap.parse_args()
+    if args.ablation or args.dpgmm or args.kmeans:
+        if args.ablation:
+            from emulator.harness.bench_ablation_args import DEFAULT_CSV
+
+            load_table(ablation_logs(args.ablation, args.csv or DEFAULT_CSV))
+        else:
+            load_table({"dpgmm": args.dpgmm, "kmeans": args.kmeans})
+        return
     sizes = [50, 200, 500, 1000, 2000, 5000]
     if args.quick:
         sizes, args.reps = [50, 200, 500, 1000], 10
+    if args.sizes:
+        sizes = args.sizes
     with threadpool_limits(1):
         if not args.gain_only:
             prioritize_table(sizes, args.reps, args.paper_budget)
