@@ -21,7 +21,8 @@ Every finished run is appended to the CSV (``--csv``, one :data:`FIELDS` row); a
 (environment, seed, clustering, sensor) already has a row that is not an error is skipped,
 so an interrupted batch resumes (a K-means run takes its K from the CSV's DP-GMM row). Logs:
 ``DIR/runs/<env>_<clustering>/seed<k>/``. Each run is its own process (spawned), one at a
-time. ``--table`` prints the markdown table of the CSV (mean +- std per environment).
+time; none starts while ``/tmp/fp_quiet`` exists, and a running one is stopped (SIGSTOP)
+until it is gone. ``--table`` prints the markdown table of the CSV (mean +- std per environment).
 """
 
 from __future__ import annotations
@@ -29,12 +30,13 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import os
+import signal
 import statistics
 import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
@@ -243,7 +245,7 @@ def run_batch(envs: Sequence[str], seeds: Sequence[int], sensor: str, out: Path,
                 wait_quiet(quiet, log)
                 log(f"{env} seed {seed} {clustering}" + (f" K={k}" if k else "") + " ...")
                 t0 = time.perf_counter()
-                row = runner(job) if runner is not None else _spawned(job)
+                row = runner(job) if runner is not None else _spawned(job, quiet, log)
                 append_row(csv_path, row)
                 if commit:
                     commit_row(csv_path, row)
@@ -254,14 +256,44 @@ def run_batch(envs: Sequence[str], seeds: Sequence[int], sensor: str, out: Path,
     return made
 
 
-def _spawned(job: AblationJob) -> dict[str, Any]:
-    with ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn")) as pool:
-        try:
-            return pool.submit(run_ablation_job, job).result()
-        except Exception as err:  # noqa: BLE001 - e.g. the worker killed
-            return {"env": job.env, "seed": job.seed, "clustering": job.clustering,
-                    "k": job.k, "sensor": job.sensor, "success": False,
-                    "reason": f"error: {type(err).__name__}: {err}"}
+def _child(job: AblationJob, conn: Any) -> None:
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")  # one mission on one core: no BLAS thread pools
+    conn.send(run_ablation_job(job))
+    conn.close()
+
+
+def _spawned(job: AblationJob, quiet: Path = QUIET_FILE, log: Callable[[str], None] = print,
+             poll_s: float = 2.0) -> dict[str, Any]:
+    """Run ``job`` in a spawned process; while ``quiet`` exists the process is stopped
+    (SIGSTOP) and continued when it goes (the lead's timed runs get the cores; simulated
+    time does not notice, an FP step caught mid-call counts the pause in its latency)."""
+    ctx = get_context("spawn")
+    recv, send = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child, args=(job, send), daemon=True)
+    proc.start()
+    send.close()
+    stopped = False
+    try:
+        while True:
+            if recv.poll(poll_s):
+                try:
+                    return recv.recv()
+                except EOFError:
+                    break
+            if not proc.is_alive() and not recv.poll(0):
+                break
+            if quiet.exists() != stopped and proc.pid is not None:
+                stopped = not stopped
+                os.kill(proc.pid, signal.SIGSTOP if stopped else signal.SIGCONT)
+                log(f"  {quiet} {'appeared: run paused' if stopped else 'gone: run continued'}")
+    finally:
+        if stopped and proc.pid is not None and proc.is_alive():
+            os.kill(proc.pid, signal.SIGCONT)
+        proc.join(timeout=60)
+    return {"env": job.env, "seed": job.seed, "clustering": job.clustering, "k": job.k,
+            "sensor": job.sensor, "success": False,
+            "reason": f"error: the run's process ended (exit code {proc.exitcode})"}
 
 
 def _f(v: str) -> float | None:

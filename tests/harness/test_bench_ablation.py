@@ -4,6 +4,7 @@ is flown here: a run takes minutes; the runner is replaced by one that writes ro
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,7 @@ import pytest
 from emulator.cli import main
 from emulator.harness.bench_ablation import (
     AblationJob,
+    _spawned,
     append_row,
     fp_steps,
     markdown_table,
@@ -114,3 +116,16 @@ def test_cli_table_and_bad_options(tmp_path: Path, capsys: pytest.CaptureFixture
     assert main(["bench", "ablation", "--jobs", "2", "--csv", str(csv_path)]) == 2
     assert main(["bench", "ablation", "--set", "planner.kappa_fp=2",
                  "--csv", str(csv_path)]) == 2
+
+
+def test_spawned_run_returns_its_row_and_is_paused_while_quiet(tmp_path: Path) -> None:
+    """A real spawned run (a mission that fails validation: seconds, not minutes) sends its
+    row back; while the quiet file exists the process is stopped, then continued."""
+    quiet = tmp_path / "quiet"
+    quiet.touch()
+    msgs: list[str] = []
+    threading.Timer(3.0, quiet.unlink).start()
+    row = _spawned(AblationJob("gym", 0, "dpgmm", None, "lidar", str(tmp_path)), quiet,
+                   msgs.append, poll_s=0.2)
+    assert row["reason"].startswith("error: MissionError") and row["success"] is False
+    assert any("run paused" in m for m in msgs) and any("run continued" in m for m in msgs)
