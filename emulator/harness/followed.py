@@ -3,9 +3,16 @@
 A second MAVLink connection to the autopilot (ArduCopter SITL: TCP 5762+10 i or
 5763+10 i, its SERIAL1/2; any URL ``fp_flight.vehicle.open_transport`` takes) asks for
 SIM_STATE (#108, the simulator's truth: attitude, ``lat_int``/``lon_int`` in 1e-7 deg, alt
-m AMSL; ArduPilot ``libraries/SITL/SITL.cpp`` ``simstate_send``) at ``TRUTH_HZ`` and, for
-autopilots without it (PX4 SIH), LOCAL_POSITION_NED + ATTITUDE (their estimate, in the
-LOCAL_NED frame about the vehicle's home = its start). HEARTBEATs give the armed state.
+m AMSL; ArduPilot ``libraries/SITL/SITL.cpp`` ``simstate_send``) at ``TRUTH_HZ``; from PX4
+HIL_STATE_QUATERNION (#115), which PX4 fills from its simulator's ground-truth topics
+(``src/modules/mavlink/streams/HIL_STATE_QUATERNION.hpp``: vehicle_attitude_groundtruth,
+vehicle_global_position_groundtruth, vehicle_local_position_groundtruth, published by SIH,
+``src/modules/sih/sih.cpp`` ``publish_sih``); and only for autopilots with neither,
+LOCAL_POSITION_NED + ATTITUDE (their estimate, in the LOCAL_NED frame about the vehicle's
+home = its start). The estimate is not the truth: PX4 SIH's EKF2 height was measured 1-3 m
+off its ground truth in a 2 m flight band (the vehicle sat on the ground while its estimate
+said 2 m), so a follower on the estimate casts scans and checks collisions where the
+vehicle is not. HEARTBEATs give the armed state.
 
 Frames: the mission's world ENU (m), body FLU. A geodetic fix becomes world ENU about
 ``home`` (the SITL's ``--home``, placed at the drone's start pose; without one, the first
@@ -41,7 +48,12 @@ from fp_flight.vehicle.transport import Address, UdpTransport
 LOCATION_SCALING_FACTOR = 0.011131884502145034
 """m per 1e-7 deg of latitude (ArduPilot AP_Common/Location.h)."""
 TRUTH_HZ = 50.0
-"""SIM_STATE / LOCAL_POSITION_NED / ATTITUDE rate asked for (autopilot time)."""
+"""SIM_STATE / HIL_STATE_QUATERNION / LOCAL_POSITION_NED / ATTITUDE rate asked for
+(autopilot time)."""
+EARTH_RADIUS_PX4 = 6371000.0
+"""m, PX4's CONSTANTS_RADIUS_OF_EARTH (``src/lib/geo/geo.h``), SIH's flat-earth radius."""
+TRUTH_SOURCES = ("SIM_STATE", "HIL_STATE_QUATERNION")
+"""Messages that carry a simulator's truth; the first of them heard wins over estimates."""
 HISTORY_NS = 2_000_000_000
 """How far back the received poses are kept (ns), for sweeps cast late."""
 REQUEST_EVERY_S = 2.0
@@ -77,6 +89,29 @@ def geo_from_enu(origin: Geo, east: float, north: float, up: float) -> Geo:
     lat = origin.lat + north / (1e7 * LOCATION_SCALING_FACTOR)
     scale = math.cos(math.radians((lat + origin.lat) / 2.0))
     return Geo(lat, origin.lon + east / (1e7 * LOCATION_SCALING_FACTOR * scale), origin.alt + up)
+
+
+def enu_from_geo_px4(origin: Geo, lat: float, lon: float, alt: float) -> np.ndarray:
+    """East, north, up (m) of (lat, lon deg, alt m) from ``origin``, inverting PX4 SIH's
+    flat earth (``src/modules/sih/sih.cpp`` ``reconstruct_sensors_signals``: lat = LAT0 +
+    degrees(x / R), lon = LON0 + degrees(y / R) / cos(LAT0), R = 6371000 m,
+    CONSTANTS_RADIUS_OF_EARTH)."""
+    north = math.radians(lat - origin.lat) * EARTH_RADIUS_PX4
+    east = math.radians(lon - origin.lon) * EARTH_RADIUS_PX4 * math.cos(math.radians(origin.lat))
+    return np.array([east, north, alt - origin.alt])
+
+
+def rotation_enu_from_quaternion(q: Sequence[float]) -> np.ndarray:
+    """World ENU from body FLU (3x3) for a MAVLink attitude quaternion (w, x, y, z; NED
+    from FRD, as HIL_STATE_QUATERNION carries it); normalised first."""
+    w, x, y, z = (float(v) for v in q)
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    ned_from_frd = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return _ENU_FROM_NED @ ned_from_frd @ _FRD_FROM_FLU
 
 
 def rotation_enu(roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -234,7 +269,8 @@ class FollowedDrone:
         self.armed = False
         self.heartbeat_ns: int | None = None
         self.source = ""
-        """``SIM_STATE`` (truth) or ``LOCAL_POSITION_NED`` (the autopilot's estimate)."""
+        """``SIM_STATE`` or ``HIL_STATE_QUATERNION`` (truth) or ``LOCAL_POSITION_NED`` (the
+        autopilot's estimate)."""
         self.target: tuple[int, int] | None = None
         self.messages = 0
         self.history: deque[tuple[int, np.ndarray]] = deque()
@@ -271,12 +307,15 @@ class FollowedDrone:
             if data:
                 for msg in self.parser.parse_buffer(data) or ():
                     self._handle(msg, now_ns)
-        quiet = self.pose_ns is None or now_ns - self.pose_ns > REQUEST_EVERY_S * 1e9
+        # asked again while no pose comes, and while only the estimate comes: PX4 streams
+        # LOCAL_POSITION_NED on its GCS link unasked, its truth only when asked
+        quiet = self.pose_ns is None or now_ns - self.pose_ns > REQUEST_EVERY_S * 1e9 or (
+            self.source not in TRUTH_SOURCES)
         if self.target is not None and quiet and (
                 self._requested_ns is None or now_ns - self._requested_ns > REQUEST_EVERY_S * 1e9):
             self._requested_ns = now_ns
-            for msg_id in (mav.MAVLINK_MSG_ID_SIM_STATE, mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
-                           mav.MAVLINK_MSG_ID_ATTITUDE):
+            for msg_id in (mav.MAVLINK_MSG_ID_SIM_STATE, mav.MAVLINK_MSG_ID_HIL_STATE_QUATERNION,
+                           mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mav.MAVLINK_MSG_ID_ATTITUDE):
                 self._command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / TRUTH_HZ)
 
     def force_disarm(self) -> None:
@@ -311,9 +350,11 @@ class FollowedDrone:
             self.armed = bool(msg.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
         elif mtype == "SIM_STATE":
             self._on_sim_state(msg, now_ns)
+        elif mtype == "HIL_STATE_QUATERNION" and self.source != "SIM_STATE":
+            self._on_hil_state(msg, now_ns)
         elif mtype == "ATTITUDE":
             self._attitude = (msg.roll, msg.pitch, msg.yaw)
-        elif mtype == "LOCAL_POSITION_NED" and self.source != "SIM_STATE":
+        elif mtype == "LOCAL_POSITION_NED" and self.source not in TRUTH_SOURCES:
             self._on_local_position(msg, now_ns)
 
     def _on_sim_state(self, msg: Any, now_ns: int) -> None:
@@ -328,6 +369,20 @@ class FollowedDrone:
         self.source = "SIM_STATE"
         self._set(now_ns, enu, rotation_enu(msg.roll, msg.pitch, msg.yaw),
                   _ENU_FROM_NED @ np.array([msg.vn, msg.ve, msg.vd]))
+
+    def _on_hil_state(self, msg: Any, now_ns: int) -> None:
+        """PX4's ground truth: lat/lon 1e-7 deg, alt mm AMSL, velocity cm/s NED."""
+        lat, lon, alt = msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3
+        q = tuple(msg.attitude_quaternion)
+        if not all(math.isfinite(v) for v in (lat, lon, alt, *q)) or not any(q) or (
+                msg.lat == 0 and msg.lon == 0):
+            return  # an empty stream (no simulator publishes ground truth) sends zeros
+        if self.home is None:
+            self.home = Geo(lat, lon, alt)
+        self.source = "HIL_STATE_QUATERNION"
+        self._set(now_ns, enu_from_geo_px4(self.home, lat, lon, alt),
+                  rotation_enu_from_quaternion(q),
+                  _ENU_FROM_NED @ (np.array([msg.vx, msg.vy, msg.vz], dtype=float) * 0.01))
 
     def _on_local_position(self, msg: Any, now_ns: int) -> None:
         if self._attitude is None:
@@ -357,4 +412,5 @@ class FollowedDrone:
 
 
 __all__ = ["FORCE_DISARM", "FollowedDrone", "Geo", "SharedPort", "SharedUdp", "TruthView",
-           "datagram_sysid", "enu_from_geo", "geo_from_enu", "open_followed", "rotation_enu"]
+           "datagram_sysid", "enu_from_geo", "enu_from_geo_px4", "geo_from_enu", "open_followed",
+           "rotation_enu", "rotation_enu_from_quaternion"]

@@ -2,8 +2,8 @@
 team against two real PX4 SITL instances (-i 0, -i 1). Both instances' GCS links send to
 UDP 14550 (PX4 ``ROMFS/px4fmu_common/init.d-posix/px4-rc.mavlink``), told apart by
 system id 1 and 2 (``init.d-posix/rcS``): the run must boot both, wait until both are
-armable, fly both agents, cast both drones' LiDAR from their own estimates (truth poses of
-both climb above the follower's airborne height), name px4-sitl in its summary and leave no
+armable, fly both agents, cast both drones' LiDAR from their SIH ground truth
+(HIL_STATE_QUATERNION; truth poses of both climb above the follower's airborne height), name px4-sitl in its summary and leave no
 child process behind. A short time limit: this checks the harness, not the exploration
 (SIH wanders ~0.5 m off its setpoints; a collision is an allowed verdict, exit 1).
 Skipped with the finder's reason when PX4 is absent."""
