@@ -48,10 +48,11 @@ from fp_flight.clock import NS_PER_S, Clock
 from fp_flight.comms import PeerKind, TeamComms, agent_status
 from fp_flight.control.autopilot_frame import AutopilotFrame
 from fp_flight.control.limiter import Geofence, SetpointLimiter
+from fp_flight.control.look_ahead import guard_stop
 from fp_flight.control.paths import DenseCrop, path_blocked, remaining_path
 from fp_flight.control.safe_moves import braking_run_first, safe_separation
 from fp_flight.control.setpoint import Setpoint
-from fp_flight.control.trajectory import Trajectory
+from fp_flight.control.trajectory import LOOK_AHEAD_S, Trajectory
 from fp_flight.fp import ViewpointSet
 from fp_flight.geometry import body_pose_from_sensor, mount_transform, pose_matrix, yaw_of
 from fp_flight.mission import Mission
@@ -121,6 +122,8 @@ class Agent(ScanHealth):
         self.clearance = mission.team.drone_radius + mission.limits.safety_margin
         # what may not be entered at all (m): the braking-run and separation checks
         self.hard_clearance = mission.team.drone_radius + mission.map.voxel
+        self._look_ahead_s = LOOK_AHEAD_S if mission.limits.yaw_mode == "path" else None
+        self.guard_stops = 0  # fly_unknown: stops short of unseen space ahead (_guard)
         self.T_body_sensor = mount_transform(math.radians(mission.sensor.mount_pitch))
         self.map = VoxelMap(voxel=mission.map.voxel, bounds=(lo, hi), source_id=drone_id)
         self.frontiers = FrontierTracker(self.map, (lo, hi))
@@ -252,6 +255,8 @@ class Agent(ScanHealth):
         if self.log is not None:
             self.log.map_maybe(now, self.map, self.status.n_frontiers)
         adopted = self._adopt_pending()
+        if self.mission.limits.fly_unknown and (scans or adopted):  # what the sensor saw
+            self._guard(self.clock.now_ns())
         if (not ready or now < self._next_plan_ns or self.watchdog.holding
                 or self._pending is not None):
             return bool(scans) or adopted
@@ -259,10 +264,12 @@ class Agent(ScanHealth):
         snap = self._snapshot(now)
         self._crop = snap.crop  # replaced whole, never mutated: the control loop reads it
         current = self._plan.target if self._plan is not None else None
-        if self._planner is None:  # lockstep: inline
+        if self._planner is None:  # lockstep: inline (then the guard, below)
             self._adopt(self.planning.run(snap, self.visited, current))
         else:  # a real flight: the round runs on the snapshot, the map thread perceives on
             self._pending = self._planner.submit(self.planning.run, snap, self.visited, current)
+        if self.mission.limits.fly_unknown and self._planner is None:
+            self._guard(self.clock.now_ns())
         return True
 
     def _adopt_pending(self) -> bool:
@@ -410,13 +417,31 @@ class Agent(ScanHealth):
         if braked is None and self._trajectory is not None and not self._trajectory.done(now):
             return  # braking straight on would hit an obstacle: fly on what is flown
         path = path if braked is None else braked
-        self._trajectory = Trajectory.along(
-            path, start_time_ns=now, limits=self.mission.limits,
-            start_yaw_deg=self.status.yaw_deg, end_yaw_deg=plan.target_yaw_deg,
-            start_velocity=start_v,
-        )
+        self._trajectory = self._along(path, now, plan.target_yaw_deg, start_v)
         self._flying_path = path
         self._flying_target = plan.target.copy()
+
+    def _along(self, path: np.ndarray, now: int, end_yaw_deg: float | None,
+               start_v: np.ndarray | None) -> Trajectory:  # yaw: limits.yaw_mode
+        return Trajectory.along(path, start_time_ns=now, limits=self.mission.limits,
+                                start_yaw_deg=self.status.yaw_deg, end_yaw_deg=end_yaw_deg,
+                                start_velocity=start_v, look_ahead_s=self._look_ahead_s)
+
+    def _guard(self, now: int) -> None:
+        """``limits.fly_unknown``: planned through unknown space, flown only into seen space:
+        unseen space (or an obstacle) ahead -> stop short of it facing it, replan soon
+        (:func:`~fp_flight.control.look_ahead.guard_stop`)."""
+        if self._trajectory is None or self._trajectory.done(now) or self.watchdog.holding:
+            return
+        v = np.asarray(self.limiter.last.velocity if self.limiter.last else np.zeros(3), float)
+        cut = guard_stop(self.map, self._flying_path, self.position, v,
+                         self.mission.limits.a_max, self.mission.team.drone_radius,
+                         self.hard_clearance)
+        if cut is not None:
+            self.guard_stops += 1
+            self._trajectory = self._along(cut[0], now, cut[1], v)
+            self._flying_path, self._flying_target = cut[0], np.full(3, np.inf)  # never kept
+            self._next_plan_ns = min(self._next_plan_ns, now + NS_PER_S // 2)  # soon
 
     def _keep_flying(self, plan: Plan, now: int) -> bool:
         """Keep the trajectory being flown when the plan keeps its target and the rest of

@@ -137,7 +137,8 @@ class SensorConfig(_Section):
     the backward half looks up through the whole exploration band.
     ``depth``: a pinhole depth camera ``width`` x ``height`` px, ``fov_h`` wide and
     ``fov_v_max - fov_v_min`` high (both below 180 deg), its optical axis at their mean
-    elevation; ``points``, ``axis_range`` and ``no_return`` are LiDAR-only.
+    elevation; ``points`` and ``axis_range`` are LiDAR-only (``no_return``: pixels
+    without a return within range, as a depth image's zeros, carve free space too).
     ``range`` is the maximum range (m); ``axis_range`` optionally limits it per body axis
     (x, y, z), as the paper's flights did. ``mount_pitch`` tilts the sensor down (deg) so
     that the ground stays in view and height stays observable.
@@ -194,8 +195,14 @@ class LimitsConfig(_Section):
     geofence_margin: float = Field(1.0, ge=0, le=100, description="beyond the exploration "
                                    "bounds, m")
     fly_unknown: bool = Field(
-        False, description="plan through unknown space (risky: it may hide obstacles)"
-    )
+        False, description="plan through unknown space, as FAME/FUEL's optimistic map; the "
+        "drone still flies only into space its sensor has seen (it stops short of unseen "
+        "space ahead and looks at it: fp_flight/control/look_ahead.py). Default: true with "
+        "sensor.model = 'depth', false with the LiDAR")
+    yaw_mode: Literal["target", "path"] = Field(
+        "target", description="'target': turn to the viewpoint's yaw at once; 'path': look "
+        "along the path (2 s ahead), the viewpoint's yaw over the last 1.5 s (FUEL/FAME's "
+        "planYawExplore). Default: 'path' with sensor.model = 'depth', else 'target'")
 
     @model_validator(mode="after")
     def _check(self) -> LimitsConfig:
@@ -370,6 +377,20 @@ class Mission(_Section):
     watchdog: WatchdogConfig = WatchdogConfig()
     autopilot: AutopilotConfig = AutopilotConfig()
     source: Annotated[str | None, Field(exclude=True)] = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _sensor_defaults(cls, data: Any) -> Any:
+        """The depth camera (FAME's sensor) sees only ahead: unless the file says
+        otherwise, plan through unknown space and look along the path, as FAME/FUEL do."""
+        if not isinstance(data, dict):
+            return data
+        sensor, limits = data.get("sensor"), data.get("limits")
+        model = sensor.get("model") if isinstance(sensor, dict) else getattr(sensor, "model",
+                                                                              None)
+        if model != "depth" or not (limits is None or isinstance(limits, dict)):
+            return data
+        return {**data, "limits": {"fly_unknown": True, "yaw_mode": "path", **(limits or {})}}
 
     @model_validator(mode="after")
     def _check(self) -> Mission:

@@ -106,8 +106,8 @@ def sensor_config(mission: Mission) -> SensorConfig:
     ``lidar``: every field of the table. ``depth``: a pinhole camera ``width`` x ``height``
     px, ``fov_h`` wide, ``fov_v_max - fov_v_min`` high with its optical axis at their mean
     elevation in the sensor frame (pitched ``mount_pitch`` nose down on the body, as the
-    LiDAR), ``range``, ``min_range``, ``rate``, ``noise``, ``dropout``; ``points``,
-    ``axis_range`` and ``no_return`` are LiDAR-only."""
+    LiDAR), ``range``, ``min_range``, ``rate``, ``noise``, ``dropout``, ``no_return``;
+    ``points`` and ``axis_range`` are LiDAR-only."""
     s = mission.sensor
     seed = mission.seed * 1000
     if s.model == "lidar":
@@ -119,7 +119,8 @@ def sensor_config(mission: Mission) -> SensorConfig:
                        fov_v=s.fov_v_max - s.fov_v_min,
                        rate=s.rate, range=s.range, min_range=s.min_range, noise=s.noise,
                        dropout=s.dropout, mount_pitch_deg=s.mount_pitch,
-                       elevation_deg=(s.fov_v_min + s.fov_v_max) / 2.0, seed=seed)
+                       elevation_deg=(s.fov_v_min + s.fov_v_max) / 2.0,
+                       no_return=s.no_return, seed=seed)
 
 
 def mission_world_setup(path: str, args: argparse.Namespace) -> WorldSetup:

@@ -6,8 +6,15 @@ Pixel (u, v) (u to the right, v down, centres at +0.5) looks along
 ``(1, -(u + 0.5 - w/2) / fx, -(v + 0.5 - h/2) / fy)`` with ``fx = (w/2) / tan(fov_h/2)``.
 Returns have depth (x) within ``[min_range, range]``; Gaussian noise ``noise`` (m) on
 the depth, scaled by ``(depth / 1 m)^2`` if ``quadratic_noise`` (stereo-like); each
-pixel dropped with probability ``dropout``. Never NaN. ``scan`` has the LiDAR's
-signature; all pixels are exposed at the start pose, so every time is 0.
+pixel dropped with probability ``dropout``. With ``no_return`` a pixel that sees nothing
+within range is reported at depth ``range`` (times ``1 + NO_RETURN_EPS``) along its ray,
+as a depth image's saturated pixel: its distance from the camera is beyond ``range`` for
+every pixel, so a map that takes points beyond its max range as no-return rays (as
+``VoxelMap.integrate`` does) carves free space along it. A depth image gives every pixel,
+and FUEL/FAME's mapper (``MapROS::proessDepthImage`` then ``SDFMap::inputPointCloud``)
+marks a pixel without a return free up to ``sdf_map/max_ray_length``. Never NaN.
+``scan`` has the LiDAR's signature; all pixels are exposed at the start pose, so every
+time is 0.
 
 Frames, as the LiDAR's: the sensor frame sits on the body pitched ``mount_pitch_deg``
 nose down (``body_from_sensor``, ``sensor_pose(world_from_body)``); the camera's optical
@@ -24,6 +31,10 @@ import numpy as np
 import open3d as o3d
 
 from emulator.sensors.poses import check_pose, pose_matrix
+
+NO_RETURN_EPS = 1e-6
+"""No-return pixels (``no_return``) lie this fraction beyond the range in depth, so even a
+pixel on the optical axis is farther than the range."""
 
 
 @dataclass(frozen=True)
@@ -44,6 +55,7 @@ class DepthConfig:
     threads: int = 1
     mount_pitch_deg: float = 0.0
     elevation_deg: float = 0.0
+    no_return: bool = False
 
     def __post_init__(self) -> None:
         if self.width < 1 or self.height < 1:
@@ -103,12 +115,20 @@ class DepthCamera:
         depth = self.scene.cast_rays(o3d.core.Tensor(rays), nthreads=c.threads)["t_hit"]
         depth = depth.numpy()
         keep = np.isfinite(depth) & (depth <= c.range)
+        missed = ~keep
         if c.dropout > 0.0:
-            keep &= self._rng.random(len(depth)) >= c.dropout
+            kept = self._rng.random(len(depth)) >= c.dropout
+            keep &= kept
+            missed &= kept
         rays_c, depth = self._rays[keep], depth[keep]
         if c.noise > 0.0:
             scale = (depth / 1.0) ** 2 if c.quadratic_noise else 1.0
             depth = depth + self._rng.normal(0.0, c.noise, len(depth)) * scale
         ok = (depth >= c.min_range) & (depth <= c.range)
         pts = rays_c[ok] * depth[ok, None]
+        if c.no_return and missed.any():  # row-major order kept: returns, then misses
+            far = self._rays[missed] * np.float32(c.range * (1.0 + NO_RETURN_EPS))
+            order = np.argsort(np.concatenate([np.flatnonzero(keep)[ok],
+                                               np.flatnonzero(missed)]), kind="stable")
+            pts = np.vstack([pts, far])[order]
         return pts.astype(np.float32), np.zeros(len(pts), np.float32)

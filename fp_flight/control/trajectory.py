@@ -7,12 +7,16 @@ velocity at constant speed with ``|a| = a_max``, cutting the corner by at most
 ``corner_cut`` metres. The velocity is continuous, so between any two sample times
 ``|v(t2) - v(t1)| <= a_max |t2 - t1|`` whatever the sampling rate; ``|v| <= v_max`` and
 ``|v_z| <= vz_max`` everywhere; the yaw turns from the start yaw to the goal yaw at no
-more than ``yaw_rate_max``. It ends at rest; it starts at rest, or, when replanning in
-flight, with the part of ``start_velocity`` that points along the first segment (as much
-of it as the limits allow), so that a new trajectory continuing in the same direction
-does not stop and restart; any remaining mismatch is for the setpoint limiter to smooth.
-Sampling is stateless: ``trajectory.sample(t_ns)`` for any time (before the start: the
-start; after the end: the goal).
+more than ``yaw_rate_max``: at once (the default), or, with ``look_ahead_s``, along the
+path as FUEL/FAME plan it (``FastPlannerManager::planYawExplore``: the heading towards
+where the trajectory will be ``look_ahead_s`` later, then the goal yaw over the last
+``relax_s``), so that a forward-looking camera sees the way before the drone flies it.
+It ends at rest; it starts at rest, or, when replanning in flight, with the part of
+``start_velocity`` that points along the first segment (as much of it as the limits
+allow), so that a new trajectory continuing in the same direction does not stop and
+restart; any remaining mismatch is for the setpoint limiter to smooth. Sampling is
+stateless: ``trajectory.sample(t_ns)`` for any time (before the start: the start; after
+the end: the goal).
 """
 
 from __future__ import annotations
@@ -26,7 +30,17 @@ from fp_flight.clock import NS_PER_S
 from fp_flight.control.setpoint import Setpoint, wrap_deg
 from fp_flight.mission import LimitsConfig
 
-__all__ = ["Setpoint", "Trajectory", "TrajectoryLimits"]
+__all__ = ["LOOK_AHEAD_S", "RELAX_S", "Setpoint", "Trajectory", "TrajectoryLimits"]
+
+LOOK_AHEAD_S = 2.0
+"""FUEL/FAME's ``forward_t`` (s): the yaw looks at where the trajectory will be this much later."""
+RELAX_S = 1.5
+"""FAME's ``manager/relax_time2`` (s): over the trajectory's last this much the yaw turns to
+the goal's (no look-ahead waypoints there)."""
+YAW_STEP_S = 0.05
+"""Time step (s) of the look-ahead yaw table (sampled by linear interpolation)."""
+MIN_LOOK_M = 0.1
+"""Below this horizontal look-ahead distance (m) the yaw keeps its previous aim."""
 
 
 @dataclass(frozen=True)
@@ -61,7 +75,8 @@ class Trajectory:
 
     def __init__(self, t0_ns: int, times: np.ndarray, p0: np.ndarray, v0: np.ndarray,
                  acc: np.ndarray, goal: np.ndarray, yaw_start: float, yaw_delta: float,
-                 limits: TrajectoryLimits, path: np.ndarray) -> None:
+                 limits: TrajectoryLimits, path: np.ndarray,
+                 yaw_table: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.t0_ns = int(t0_ns)
         self._times = times  # piece start times, s since t0 (last entry: the end)
         self._p0, self._v0, self._acc = p0, v0, acc
@@ -69,17 +84,20 @@ class Trajectory:
         self._yaw_start, self._yaw_delta = yaw_start, yaw_delta
         self.limits = limits
         self.path = path
+        self._yaw_table = yaw_table  # (times s since t0, unwrapped yaw deg), or None
 
     # -------------------------------------------------------------- building
     @classmethod
     def along(cls, path: np.ndarray, start_time_ns: int,
               limits: LimitsConfig | TrajectoryLimits, start_yaw_deg: float = 0.0,
               end_yaw_deg: float | None = None,
-              start_velocity: np.ndarray | None = None) -> Trajectory:
+              start_velocity: np.ndarray | None = None,
+              look_ahead_s: float | None = None, relax_s: float = RELAX_S) -> Trajectory:
         """The fastest trajectory of this kind along ``path`` ((K,3) waypoints, world ENU,
         K >= 1), from ``start_time_ns`` to rest at the last waypoint. ``start_velocity``
         (m/s, world ENU; None = at rest) sets the initial speed along the first segment.
-        The yaw turns towards ``end_yaw_deg`` (None: keep the start yaw)."""
+        The yaw turns towards ``end_yaw_deg`` (None: keep the start yaw) at once, or with
+        ``look_ahead_s`` (s) along the path first (:meth:`_look_ahead_yaw`)."""
         lim = limits if isinstance(limits, TrajectoryLimits) else TrajectoryLimits.from_limits(
             limits)
         pts = np.asarray(path, dtype=float).reshape(-1, 3)
@@ -150,9 +168,51 @@ class Trajectory:
         yaw0 = wrap_deg(float(start_yaw_deg))
         delta = 0.0 if end_yaw_deg is None else wrap_deg(float(end_yaw_deg) - yaw0)
         empty = np.zeros((0, 3))
-        return cls(int(start_time_ns), np.asarray(times),
+        traj = cls(int(start_time_ns), np.asarray(times),
                    np.asarray(p0s) if p0s else empty, np.asarray(v0s) if v0s else empty,
                    np.asarray(accs) if accs else empty, pts[-1].copy(), yaw0, delta, lim, pts)
+        if look_ahead_s is not None:
+            traj._yaw_table = traj._look_ahead_yaw(float(look_ahead_s), float(relax_s),
+                                                   None if end_yaw_deg is None else
+                                                   float(end_yaw_deg))
+        return traj
+
+    def _look_ahead_yaw(self, look_s: float, relax_s: float,
+                        end_yaw_deg: float | None) -> tuple[np.ndarray, np.ndarray]:
+        """FUEL's ``planYawExplore`` on our pieces: every ``YAW_STEP_S`` the aim is the
+        horizontal heading from the position at t to the one at min(t + look_s, end) (kept
+        when that is shorter than ``MIN_LOOK_M``), or ``end_yaw_deg`` over the last
+        ``relax_s``; the yaw follows the aim at no more than ``yaw_rate_max`` (FUEL keeps only
+        the look-ahead waypoints its yaw rate can reach, then fits a B-spline) and, after the
+        motion, turns on to the end yaw. Returns (times s since t0, unwrapped yaw deg)."""
+        dur = self.duration_s
+        n = max(int(math.ceil(dur / YAW_STEP_S)), 0)
+        ts = np.minimum(np.arange(n + 1) * YAW_STEP_S, dur)
+        p_now, _ = self.sample_many(self.t0_ns + np.round(ts * NS_PER_S).astype(np.int64))
+        t_fut = np.minimum(ts + look_s, dur)
+        p_fut, _ = self.sample_many(self.t0_ns + np.round(t_fut * NS_PER_S).astype(np.int64))
+        d = p_fut[:, :2] - p_now[:, :2]
+        far = np.hypot(d[:, 0], d[:, 1]) >= MIN_LOOK_M
+        heading = np.degrees(np.arctan2(d[:, 1], d[:, 0]))
+        step = self.limits.yaw_rate_max * YAW_STEP_S
+        yaw = self._yaw_start
+        aim = yaw
+        out_t, out_y = [0.0], [yaw]
+        for k in range(1, n + 1):
+            if end_yaw_deg is not None and ts[k] >= dur - relax_s:
+                aim = end_yaw_deg
+            elif far[k]:
+                aim = float(heading[k])
+            dy = wrap_deg(aim - yaw)
+            yaw += math.copysign(min(abs(dy), step * (ts[k] - ts[k - 1]) / YAW_STEP_S), dy)
+            out_t.append(float(ts[k]))
+            out_y.append(yaw)
+        if end_yaw_deg is not None:  # at rest: turn on to the end yaw
+            rest = wrap_deg(end_yaw_deg - yaw)
+            if abs(rest) > 1e-9:
+                out_t.append(out_t[-1] + abs(rest) / self.limits.yaw_rate_max)
+                out_y.append(yaw + rest)
+        return np.asarray(out_t), np.asarray(out_y)
 
     # -------------------------------------------------------------- sampling
     @property
@@ -163,6 +223,9 @@ class Trajectory:
     @property
     def end_ns(self) -> int:
         """Mission time when both the motion and the yaw turn are over."""
+        if self._yaw_table is not None:
+            end = max(self.duration_s, float(self._yaw_table[0][-1]))
+            return self.t0_ns + math.ceil(end * NS_PER_S)
         turn = abs(self._yaw_delta) / self.limits.yaw_rate_max
         return self.t0_ns + math.ceil(max(self.duration_s, turn) * NS_PER_S)
 
@@ -188,6 +251,8 @@ class Trajectory:
             tau = t - ts[i]
             p = self._p0[i] + self._v0[i] * tau + 0.5 * self._acc[i] * tau * tau
             v = self._v0[i] + self._acc[i] * tau
+        if self._yaw_table is not None:
+            return Setpoint(int(t_ns), p, v, wrap_deg(float(np.interp(t, *self._yaw_table))))
         turn = min(abs(self._yaw_delta), self.limits.yaw_rate_max * max(t, 0.0))
         yaw = wrap_deg(self._yaw_start + math.copysign(turn, self._yaw_delta))
         return Setpoint(int(t_ns), p, v, yaw)
