@@ -257,8 +257,6 @@ def run_batch(envs: Sequence[str], seeds: Sequence[int], sensor: str, out: Path,
 
 
 def _child(job: AblationJob, conn: Any) -> None:
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")  # one mission on one core: no BLAS thread pools
     conn.send(run_ablation_job(job))
     conn.close()
 
@@ -268,6 +266,11 @@ def _spawned(job: AblationJob, quiet: Path = QUIET_FILE, log: Callable[[str], No
     """Run ``job`` in a spawned process; while ``quiet`` exists the process is stopped
     (SIGSTOP) and continued when it goes (the lead's timed runs get the cores; simulated
     time does not notice, an FP step caught mid-call counts the pause in its latency)."""
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        # one mission on one core: no OpenMP/BLAS pools (K-means' OpenMP threads spinning on
+        # a shared 2-core machine took 100-300 ms a call). Set before the spawn: the child's
+        # OpenMP runtime reads them when scikit-learn loads it, before any code of ours runs
+        os.environ.setdefault(var, "1")
     ctx = get_context("spawn")
     recv, send = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_child, args=(job, send), daemon=True)
