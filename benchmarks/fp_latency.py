@@ -112,8 +112,10 @@ def prioritize_table(sizes: list[int], reps: int, paper_budget: float) -> None:
         fast = FrontierPrioritizer(seed=0)
         # the paper setting alone (its big allocations would slow the next call down), then
         # the fast setting and K-means taking turns
-        lat = run_interleaved({"paper": FrontierPrioritizer.paper(seed=0)}, robot, seq,
-                              budgets={"paper": paper_budget})
+        lat = {"paper": np.zeros(0)}
+        if paper_budget > 0:
+            lat = run_interleaved({"paper": FrontierPrioritizer.paper(seed=0)}, robot, seq,
+                                  budgets={"paper": paper_budget})
         lat |= run_interleaved(
             {"fast": fast, "kmeans": FrontierPrioritizer("kmeans", n_clusters=k, seed=0)},
             robot, seq, budgets={})
@@ -235,11 +237,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--reps", type=int, default=30, help="calls per N and setting")
     ap.add_argument("--paper-budget", type=float, default=20.0,
-                    help="seconds of paper-setting calls per N (at least one call)")
+                    help="seconds of paper-setting calls per N (at least one call; 0: none)")
     ap.add_argument("--quick", action="store_true", help="N <= 1000 only, 10 calls")
     ap.add_argument("--gain-only", action="store_true", help="part 2 only")
     ap.add_argument("--sizes", type=int, nargs="+", default=None,
-                    help="part 1: viewpoint counts N (default 50 200 500 1000 2000 5000)")
+                    help="part 1 only, at these viewpoint counts N (default: 50 200 500 "
+                    "1000 2000 5000, then part 2)")
     ap.add_argument("--ablation", default=None, metavar="ENV",
                     help="part 3 only: the ablation CSV's runs of ENV (e.g. hall)")
     ap.add_argument("--csv", type=Path, default=None,
@@ -264,7 +267,8 @@ def main() -> None:
     with threadpool_limits(1):
         if not args.gain_only:
             prioritize_table(sizes, args.reps, args.paper_budget)
-        gain_benchmark()
+        if not args.sizes:
+            gain_benchmark()
 
 
 if __name__ == "__main__":
