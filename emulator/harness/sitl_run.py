@@ -40,7 +40,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from emulator.clock import NS_PER_S
+from emulator.clock import NS_PER_S, ScaledWallClock
 from emulator.harness import sitl_boot
 from emulator.harness.follower import Follower
 from emulator.harness.progress import Progress
@@ -61,7 +61,7 @@ from emulator.ports import free_port_base
 from emulator.radio import RadioModel, RadioRelay, RelayThread
 from emulator.real_sitl.arducopter import ArduCopterSitl, SitlProcess, find_arducopter
 from emulator.real_sitl.px4 import Px4Install, Px4Sitl, find_px4
-from fp_flight.logging import LogReader
+from fp_flight.logging import LogReader, LogWriter
 from fp_flight.mission import Mission
 from fp_flight.vehicle.flavors.ardupilot import ARDUCOPTER
 from fp_flight.wiring import open_log
@@ -255,14 +255,23 @@ def run_sitl(mission: Mission, out_dir: Path, sitl_path: str, speedup: float = 1
                          mission_file, out_dir, team_key, extra[i])
                   for i, s in enumerate(sitls)]
         log_path = out_dir / f"{mission.name}-truth.mcap"
-        log = open_log(log_path, mission, "sitl", _text(mission), autopilot=autopilot,
-                       sitl_speedup=f"{speedup:g}", agents=" ".join(a.log.name for a in agents))
+
+        def truth_log(epoch_ns: int | None = None) -> LogWriter:
+            return open_log(log_path, mission, "sitl", _text(mission), autopilot=autopilot,
+                            sitl_speedup=f"{speedup:g}", epoch_ns=epoch_ns,
+                            agents=" ".join(a.log.name for a in agents))
         try:
             _await_agents(agents, setup)
         except RuntimeError as err:
             outcome.reason = str(err)
+            log = truth_log()
         else:
-            fol = Follower(ms, follow, homes, log)
+            # the log's time 0 is the follower clock's 0 (mission time starts once every
+            # agent is up): a log opened before the agents were up put the truth 2-3 s
+            # early against the agents' logs in UTC (measured on hall_pair, ArduCopter)
+            clock = ScaledWallClock()
+            log = truth_log(time.time_ns() - clock.now_ns())
+            fol = Follower(ms, follow, homes, log, clock=clock)
             fol.align([_agent_epoch(a) for a in agents])
             fol.start()
             if relay is not None:

@@ -52,6 +52,15 @@ def test_ci_small_flies_the_real_sitl(tmp_path: Path) -> None:
     poses = [m.json() for m in truth.messages({topics.truth_pose(0)})]
     assert len(poses) >= 10
     assert max(p["pose"]["position"]["z"] for p in poses) > 1.0
+    # ... on the agents' timeline (UTC): the truth climbs through 0.5 m when the
+    # autopilot's own height does (truth sampled at 1 Hz; a log opened before the agents
+    # were up put it 2.85 s early)
+    agent = LogReader(out / "ci_small-uav0.mcap")
+    up = [m.log_time_ns + agent.epoch_ns for m in agent.messages({topics.uav(0, "state")})
+          if m.json()["position"][2] > 0.5]
+    t_up = [m.log_time_ns + truth.epoch_ns for m in truth.messages({topics.truth_pose(0)})
+            if m.json()["pose"]["position"]["z"] > 0.5]
+    assert up and t_up and abs(t_up[0] - up[0]) < 1.2e9, (t_up[:1], up[:1])
     assert (out / "sitl-uav0" / "sitl.log").is_file()
     events = [m.json()["message"] for m in LogReader(out / "ci_small-uav0.mcap").messages(
         {topics.uav(0, "events")})]
