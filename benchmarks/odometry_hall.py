@@ -84,6 +84,9 @@ def body_path(t: np.ndarray) -> np.ndarray:
 CONFIGS = {
     "current": {},
     "sparse_source": {"dense_source": False},
+    "sparse_source_ppv_5": {"dense_source": False, "max_points_per_voxel": 5},
+    "sparse_source_voxel_0.4": {"dense_source": False, "voxel_size": 0.4},
+    "sparse_source_voxel_0.3": {"dense_source": False, "voxel_size": 0.3},
     "iters_50": {"max_num_iterations": 50},
     "conv_1e-2": {"convergence_criterion": 1e-2},
     "voxel_1.0": {"voxel_size": 1.0},
