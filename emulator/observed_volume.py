@@ -12,12 +12,10 @@ Frames: world ENU metres, the ground truth's voxel lattice (voxel ``floor(p / vo
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from emulator.world import GroundTruth
-
-CHUNK_SAMPLES = 1 << 20
-"""Ray samples processed at once (bounds the temporary arrays to ~12 MB)."""
 
 
 class ObservedVolume:
@@ -60,19 +58,7 @@ class ObservedVolume:
         # the direction from the ray's full length: a ray capped by ``limits`` keeps it
         unit = (d / np.maximum(full, 1e-12)[:, None]).astype(np.float32)
         length = (np.minimum(length, self.max_range) * inv).astype(np.float32)
-        offsets = np.arange(int(np.ceil(length.max() * 2.0)) + 1, dtype=np.float32) * 0.5
-        index_type = np.int32 if self.seen.size < 2**31 else np.int64
-        per = max(1, CHUNK_SAMPLES // len(offsets))
-        for a in range(0, len(length), per):
-            b = a + per
-            t = np.minimum(offsets[None, :], length[a:b, None])
-            idx = np.zeros(t.shape, index_type)
-            inside = np.ones(t.shape, bool)
-            for axis in range(3):
-                c = np.floor(o[a:b, axis, None] + unit[a:b, axis, None] * t).astype(index_type)
-                inside &= (c >= 0) & (c < self._shape[axis])
-                idx += c * self._strides[axis]
-            self.seen[idx[inside]] = True
+        _mark(o, unit, length, self._shape, self._strides, self.seen)
 
     def centers(self) -> np.ndarray:
         """World centres (M, 3) of the voxels observed so far."""
@@ -88,6 +74,35 @@ def team_coverage(volumes: list[ObservedVolume]) -> float:
     seen = np.logical_or.reduce([v.seen for v in volumes])
     truth = volumes[0].truth
     return float(truth.coverage(_centers(truth, seen)))
+
+
+@numba.njit(cache=True, nogil=True)
+def _mark(o: np.ndarray, unit: np.ndarray, length: np.ndarray, shape: np.ndarray,
+          strides: np.ndarray, seen: np.ndarray) -> None:
+    """Mark ``seen`` (flat, C order over ``shape``) at samples ``o + unit t`` of each ray,
+    t = 0, 0.5, 1, ... (grid voxel units, float32 as given) and t = ``length`` exactly,
+    floored to voxel indices; samples outside the grid are skipped."""
+    for r in range(length.shape[0]):
+        end = length[r]
+        k = 0
+        while True:
+            t = np.float32(k) * np.float32(0.5)
+            last = t >= end
+            if last:
+                t = end
+            flat = 0
+            inside = True
+            for axis in range(3):
+                c = np.int64(np.floor(o[r, axis] + unit[r, axis] * t))
+                if c < 0 or c >= shape[axis]:
+                    inside = False
+                    break
+                flat += c * strides[axis]
+            if inside:
+                seen[flat] = True
+            if last:
+                break
+            k += 1
 
 
 def _centers(truth: GroundTruth, seen: np.ndarray) -> np.ndarray:
