@@ -277,6 +277,8 @@ class FollowedDrone:
         """(receive time ns, world-from-body 4x4) of the last ``HISTORY_NS``."""
         self._requested_ns: int | None = None
         self._attitude: tuple[float, float, float] | None = None
+        self._truth_id = mav.MAVLINK_MSG_ID_SIM_STATE
+        """The truth message asked for: HIL_STATE_QUATERNION from PX4, else SIM_STATE."""
 
     @property
     def truth(self) -> TruthView:
@@ -314,8 +316,10 @@ class FollowedDrone:
         if self.target is not None and quiet and (
                 self._requested_ns is None or now_ns - self._requested_ns > REQUEST_EVERY_S * 1e9):
             self._requested_ns = now_ns
-            for msg_id in (mav.MAVLINK_MSG_ID_SIM_STATE, mav.MAVLINK_MSG_ID_HIL_STATE_QUATERNION,
-                           mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mav.MAVLINK_MSG_ID_ATTITUDE):
+            # each stack's truth stream only (ArduPilot answers a request for #115 with a
+            # "No ap_message" STATUSTEXT the agent's log would show)
+            for msg_id in (self._truth_id, mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                           mav.MAVLINK_MSG_ID_ATTITUDE):
                 self._command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / TRUTH_HZ)
 
     def force_disarm(self) -> None:
@@ -342,6 +346,9 @@ class FollowedDrone:
                 mav.MAV_TYPE_GCS, mav.MAV_TYPE_ONBOARD_CONTROLLER) and msg.autopilot != \
                 mav.MAV_AUTOPILOT_INVALID and (self.sysid is None or src[0] == self.sysid):
             self.target = src
+            self._truth_id = (mav.MAVLINK_MSG_ID_HIL_STATE_QUATERNION
+                              if msg.autopilot == mav.MAV_AUTOPILOT_PX4
+                              else mav.MAVLINK_MSG_ID_SIM_STATE)
         if src != self.target:
             return
         self.messages += 1
