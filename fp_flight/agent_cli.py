@@ -27,14 +27,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from fp_flight.clock import NS_PER_S, Clock, MonotonicClock
-from fp_flight.comms import comms_for_mission, team_key_from
 from fp_flight.errors import BadInput
 from fp_flight.logging.live import LiveView, parse_hostport
 from fp_flight.mission import load_mission
-from fp_flight.perception.open3d_interop import save_ply
-from fp_flight.perception.scan_source import open_scan_source
 from fp_flight.vehicle import Phase, VehicleState, open_transport
-from fp_flight.wiring import build_agent, open_log
 
 if TYPE_CHECKING:
     from fp_flight.agent import Agent
@@ -198,22 +194,33 @@ class _StopSignal:
 
 def fly(args: argparse.Namespace) -> int:
     """Run the agent until done; exit 0 when it explored everything reachable, else 1.
-    The last stderr line says why it ended and what it left the vehicle doing."""
+    The last stderr line says why it ended and what it left the vehicle doing.
+
+    The agent's own modules (scikit-learn, Open3D, the compiled kernels: ~5 s to import)
+    are imported after the mission, the ids and the URLs are checked, so a wrong command
+    line is answered at once."""
     stop = _StopSignal()
     mission = load_mission(args.mission, args.overrides)
     if not 0 <= args.id < mission.team.count:
         raise BadInput(f"--id {args.id}: the mission has drones 0..{mission.team.count - 1}")
     listen = _hostport(args.listen or f"0.0.0.0:{COMMS_PORT_BASE + args.id}", "--listen")
     peers = [_hostport(p, "--peers") for p in args.peers]
-    team_key = team_key_from(args.team_key_file, os.environ) if peers else None
+    team_key = None
+    if peers:
+        from fp_flight.comms import team_key_from
+        team_key = team_key_from(args.team_key_file, os.environ)
     clock = MonotonicClock()
     with contextlib.ExitStack() as opened:  # closed at once if setting up fails
         transport = open_transport(args.connect)
         opened.callback(transport.close)
+        from fp_flight.perception.scan_source import open_scan_source
         scans = open_scan_source(args.lidar, clock)  # stamps onto our clock (UDP), pace (MCAP)
         opened.callback(scans.close)
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
+        from fp_flight.comms import comms_for_mission
+        from fp_flight.perception.open3d_interop import save_ply
+        from fp_flight.wiring import build_agent, open_log
         live = LiveView.start(*parse_hostport(args.foxglove)) if args.foxglove else None
         if live is not None:
             print(f"fp-flight fly: live view {live.url}", file=sys.stderr, flush=True)

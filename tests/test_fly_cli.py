@@ -23,6 +23,7 @@ import pytest
 
 from fp_flight.agent_cli import LINK_LOST_GIVE_UP_S, FlyEnding, vehicle_left
 from fp_flight.clock import NS_PER_S, ManualClock
+from fp_flight.errors import BadInput
 from fp_flight.logging import LogReader
 from fp_flight.vehicle import Phase, VehicleState
 
@@ -186,8 +187,11 @@ def _wait_flying(agent: subprocess.Popen, server: subprocess.Popen, log: Path) -
         time.sleep(1.0)
         assert agent.poll() is None, agent.communicate()
         assert server.poll() is None, server.communicate()
-        if log.is_file() and any(s["mode"] == "OFFBOARD" and s["position"][2] > 0.5
-                                 for s in _states(log)):
+        try:
+            states = _states(log)
+        except BadInput:  # not there yet, or opened and its magic bytes not yet flushed
+            continue
+        if any(s["mode"] == "OFFBOARD" and s["position"][2] > 0.5 for s in states):
             return
     raise AssertionError("the agent never flew in OFFBOARD above 0.5 m")
 
