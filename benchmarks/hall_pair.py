@@ -10,7 +10,9 @@ next to the paper's 77/83/85 s).
 Columns: time to 95 % (sim s), coverage, collisions, min separation (m, from the review),
 trajectory overlaps (crossings of a peer's earlier path, as the paper counts them), path
 length per drone (m), the largest odometry drift from truth (m, the review's), FP latency
-median / p95 (ms), wall time (s).
+median / p95 (ms), wall time (s), CPU time (s) of the run and every process it waited
+for (emulator, agents, their KISS-ICP children; ``os.wait4``): CPU over wall is the cores
+the run kept busy, CPU over the mission's sim seconds what it needs per second flown.
 
 Usage: ``.venv/bin/python benchmarks/hall_pair.py --seeds 0-19 [--realtime] [--jobs 2]``
 then ``--table``.
@@ -21,6 +23,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import shutil
 import statistics
 import subprocess
@@ -33,7 +36,7 @@ MISSION = ROOT / "missions" / "hall_pair.toml"
 BIN = Path(sys.executable).parent
 FIELDS = ["seed", "success", "reason", "time_to_95_s", "coverage", "collisions",
           "min_separation_m", "overlaps", "path_m", "drift_max_m", "fp_ms_median", "fp_ms_p95",
-          "wall_s"]
+          "wall_s", "cpu_s"]
 PAPER_S = (77.0, 83.0, 85.0)
 
 
@@ -51,7 +54,9 @@ def run_seed(seed: int, realtime: bool, extra: list[str]) -> dict:
     shutil.rmtree(out, ignore_errors=True)
     cmd = [str(BIN / "fp-emulator"), "run", str(MISSION), "--seed", str(seed),
            "--out", str(out), *(["--realtime"] if realtime else []), *extra]
-    subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _, _, usage = os.wait4(proc.pid, 0)
+    proc.returncode = 0  # reaped above; keeps Popen from waiting again
     summary = json.loads((out / "hall_pair.summary.json").read_text())
     logs = sorted(out.glob("*.mcap"))
     review_dir = out / "review"
@@ -73,6 +78,7 @@ def run_seed(seed: int, realtime: bool, extra: list[str]) -> dict:
         "drift_max_m": max(drifts) if drifts else None,
         "fp_ms_median": summary["fp_latency_ms_median"], "fp_ms_p95": summary["fp_latency_ms_p95"],
         "wall_s": round(summary["wall_time_s"], 1),
+        "cpu_s": round(usage.ru_utime + usage.ru_stime, 1),
     }
 
 
@@ -85,8 +91,12 @@ def _done(path: Path) -> set[int]:
 
 def _append(path: Path, row: dict) -> None:
     new = not path.exists()
+    fields = FIELDS
+    if not new:  # a file begun before a column was added keeps its columns
+        with path.open() as f:
+            fields = next(csv.reader(f))
     with path.open("a", newline="") as f:
-        w = csv.DictWriter(f, FIELDS)
+        w = csv.DictWriter(f, fields, extrasaction="ignore")
         if new:
             w.writeheader()
         w.writerow(row)
