@@ -14,7 +14,8 @@ median / p95 (ms), wall time (s), CPU time (s) of the run and every process it w
 for (emulator, agents, their KISS-ICP children; ``os.wait4``): CPU over wall is the cores
 the run kept busy, CPU over the mission's sim seconds what it needs per second flown.
 
-Usage: ``.venv/bin/python benchmarks/hall_pair.py --seeds 0-19 [--realtime] [--jobs 2]``
+Usage: ``.venv/bin/python benchmarks/hall_pair.py --seeds 0-19 [--realtime] [--jobs 2]
+[--set KEY=VALUE --tag NAME]``
 then ``--table``.
 """
 
@@ -48,9 +49,9 @@ def _seeds(text: str) -> list[int]:
     return out
 
 
-def run_seed(seed: int, realtime: bool, extra: list[str]) -> dict:
+def run_seed(seed: int, realtime: bool, extra: list[str], tag: str = "") -> dict:
     """One mission and its review; the row of the results file."""
-    out = ROOT / "logs" / f"hall_pair_{'realtime' if realtime else 'lockstep'}" / f"seed{seed}"
+    out = ROOT / "logs" / f"hall_pair_{'realtime' if realtime else 'lockstep'}{tag}" / f"seed{seed}"
     shutil.rmtree(out, ignore_errors=True)
     cmd = [str(BIN / "fp-emulator"), "run", str(MISSION), "--seed", str(seed),
            "--out", str(out), *(["--realtime"] if realtime else []), *extra]
@@ -139,16 +140,19 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--table", action="store_true", help="print the results table and stop")
     ap.add_argument("--set", action="append", default=[], help="mission override KEY=VALUE")
+    ap.add_argument("--tag", default="", help="results hall_pair_<mode>_<tag>.csv and logs "
+                    "(a configuration other than the mission's)")
     args = ap.parse_args()
     mode = "realtime" if args.realtime else "lockstep"
-    path = ROOT / "benchmarks" / "results" / f"hall_pair_{mode}.csv"
+    tag = f"_{args.tag}" if args.tag else ""
+    path = ROOT / "benchmarks" / "results" / f"hall_pair_{mode}{tag}.csv"
     if args.table:
         print(table(path))
         return
     todo = [s for s in _seeds(args.seeds) if s not in _done(path)]
     extra = [x for kv in args.set for x in ("--set", kv)]
     with ThreadPoolExecutor(args.jobs) as pool:
-        for row in pool.map(lambda s: run_seed(s, args.realtime, extra), todo):
+        for row in pool.map(lambda s: run_seed(s, args.realtime, extra, tag), todo):
             _append(path, row)
             print(json.dumps(row), flush=True)
 

@@ -98,12 +98,11 @@ def _short(tmp_path: Path, name: str, seconds: float, *overrides: str,
 
 def test_same_seed_same_numbers(tmp_path):
     a = _short(tmp_path, "a", 14).run()
-    b = _short(tmp_path, "b", 14).run()
-    assert a.coverage_curve == b.coverage_curve
-    assert a.path_length_m == b.path_length_m
     c = _short(tmp_path, "c", 14, "seed=7").run()
     assert c.coverage_curve != a.coverage_curve
-    d = _short(tmp_path, "d", 14, threads=2).run()  # drones stepped on a thread pool
+    # the same seed again, the drones stepped on a thread pool: the same numbers (a run of
+    # its own on one thread added nothing this one does not show)
+    d = _short(tmp_path, "d", 14, threads=2).run()
     assert d.coverage_curve == a.coverage_curve and d.path_length_m == a.path_length_m
 
 

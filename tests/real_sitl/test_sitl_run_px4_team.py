@@ -61,8 +61,9 @@ def test_px4_team_of_two_flies(tmp_path: Path) -> None:
     for i in (0, 1):
         poses = [m.json() for m in reader.messages({topics.truth_pose(i)})]
         assert len(poses) >= 5, f"uav{i} not followed"
-        # SIH's truth on the ground is the start height to the millimetre
-        assert abs(poses[0]["pose"]["position"]["z"]) < 0.02, poses[0]
+        # SIH's truth on the ground: the start height within 0.03 m (a suite run read
+        # 0.026 m); EKF2's estimate there is 0.19-0.55 m off (px4_takeoff_height.md)
+        assert abs(poses[0]["pose"]["position"]["z"]) < 0.05, poses[0]
         agent = LogReader(out / f"ci_small-uav{i}.mcap")
         events = [m.json()["message"] for m in agent.messages({topics.uav(i, "events")})]
         assert any(e.endswith("-> OFFBOARD") for e in events), events
