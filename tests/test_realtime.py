@@ -271,3 +271,35 @@ def test_realtime_watch_ends_on_collision_and_time_limit(tmp_path: Path) -> None
         assert out.curve and out.curve[0][0] == pytest.approx(1.0, abs=0.2)
         assert emu.lidars.sweeps >= (5 if crash else 15)  # 10 Hz while it ran
         assert truth.volumes[0].rays > 0  # sweeps reached the truth thread
+
+
+@pytest.mark.timeout(150)
+def test_run_realtime_team_talks_through_the_radio_relay(tmp_path: Path) -> None:
+    """A real-time team's agents hear each other through the radio relay (they used to be
+    started without ``--listen``/``--peers``: no peer positions, no separation keeping, no
+    map sharing in any real-time team run)."""
+    mission = tmp_path / "rt2.toml"
+    mission.write_text("""\
+name = "rt2"
+[world]
+kind = "forest"
+density = "sparse"
+size = [12.0, 12.0]
+[team]
+count = 2
+[sensor]
+points = 2000
+[map]
+odometry = "autopilot"
+[success]
+coverage = 0.99
+time_limit = 12.0
+""")
+    out = tmp_path / "out"
+    subprocess.run(
+        [sys.executable, "-m", "emulator.cli", "run", str(mission), "--realtime", "--quiet",
+         "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=140)
+    for i, peer in ((0, 1), (1, 0)):
+        log = LogReader(out / f"rt2-uav{i}.mcap")
+        events = [m.json()["message"] for m in log.messages({f"/uav{i}/events"})]
+        assert f"peer uav{peer}: joined" in events, events

@@ -14,6 +14,9 @@ test bench:
   ``DIR/<name>.mission.toml`` and a random team key of this run in the environment
   (``FP_FLIGHT_TEAM_KEY``: never on a command line, in a file or in a log); each writes
   ``DIR/<name>-uav{i}.mcap`` and its console output to ``DIR/<name>-uav{i}.txt``;
+- for a team, the radio relay between the agents' team links (``--listen``/``--peers``
+  through :class:`~emulator.radio.RadioRelay`, the mission's radio model on the true
+  positions, stepped in real time on the emulator's clock), as ``--sitl`` runs have it;
 - ground truth in the emulator: the agents' maps live in other processes, so coverage
   is what the sensors observed (:class:`~emulator.observed_volume.ObservedVolume`, one
   per drone, fed by every sweep on a worker thread), logged at 1 Hz with the true poses
@@ -53,6 +56,7 @@ from emulator.harness.setup import setup_mission
 from emulator.harness.summary import MissionSummary, counters_from_log, latency_stats, log_truth
 from emulator.lidar_service import LidarService, WorldSetup
 from emulator.ports import free_port_base
+from emulator.radio import RadioModel, RadioRelay, RelayThread
 from fp_flight.comms import ENV_TEAM_KEY
 from fp_flight.logging import LogReader, LogWriter, topics
 from fp_flight.mission import Mission
@@ -241,6 +245,23 @@ def _watch(mission: Mission, emu: _Emulator, agents: list[_Agent], log: LogWrite
             return out
 
 
+def team_relay(mission: Mission, n: int) -> tuple[RadioRelay | None, list[tuple[str, ...]]]:
+    """The radio relay of a team (the mission's radio model) and each agent's
+    ``--listen``/``--peers`` through it (none for one drone)."""
+    if n < 2:
+        return None, [()] * n
+    r = mission.radio
+    relay = RadioRelay(range(n), RadioModel.of(r.range, r.loss, r.latency, r.bandwidth,
+                                               seed=mission.seed))
+    base = free_port_base(n)
+    extra = []
+    for i in range(n):
+        relay.set_endpoint(i, ("127.0.0.1", base + i))
+        peers = [f"{h}:{p}" for h, p in relay.peers_of(i)]
+        extra.append(("--listen", f"127.0.0.1:{base + i}", "--peers", *peers))
+    return relay, extra
+
+
 def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> MissionSummary:
     """Run ``mission`` in real time (module doc); writes ``<name>-truth.mcap``, the
     agents' logs and ``<name>.summary.json`` in ``out_dir``."""
@@ -255,13 +276,16 @@ def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> Miss
     mission_file = out_dir / f"{mission.name}.mission.toml"
     _write_mission(mission, mission_file)
     team_key = secrets.token_hex(32)
+    relay, extra = team_relay(mission, n)
     agents = [_spawn(mission, i, rules.client_url("127.0.0.1", mav_base + rules.port_stride * i),
-                     f"udp://127.0.0.1:{setup.scan_port(i)}", mission_file, out_dir, team_key)
+                     f"udp://127.0.0.1:{setup.scan_port(i)}", mission_file, out_dir, team_key,
+                     extra[i])
               for i in range(n)]
     log_path = out_dir / f"{mission.name}-truth.mcap"
     log = open_log(log_path, mission, "realtime", _text(mission),
                    agents=" ".join(a.log.name for a in agents))
     emu: _Emulator | None = None
+    relay_thread: RelayThread | None = None
     outcome = _Outcome()
     wall0 = wall1 = time.perf_counter()
     crashed = 0
@@ -270,6 +294,9 @@ def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> Miss
         emu = _Emulator(setup, flavor, mav_base, mission.seed, truth,
                         ms.vehicle_configs())  # the mission's [autopilot]: GPS, signing
         emu.start()
+        if relay is not None:  # the team links, through the radio model, on true positions
+            relay_thread = RelayThread(relay, emu, lambda: {
+                i: v.truth.position_enu for i, v in enumerate(emu.vehicles)}).start()
         bar, wall0 = Progress(mission, progress), time.perf_counter()
         try:
             outcome = _watch(mission, emu, agents, log, bar)
@@ -281,6 +308,10 @@ def run_realtime(mission: Mission, out_dir: Path, progress: bool = True) -> Miss
     finally:
         _stop_agents(agents, None if emu is None else lambda: log_truth(
             log, emu.now_ns(), dict(enumerate(emu.vehicles)), *truth.coverage()))
+        if relay_thread is not None:
+            relay_thread.stop()
+        if relay is not None:
+            relay.close()
         if emu is not None:
             crashed = emu.crashed()
             emu.close()

@@ -53,12 +53,13 @@ from emulator.harness.realtime import (
     _stop_agents,
     _text,
     _write_mission,
+    team_relay,
 )
 from emulator.harness.setup import setup_mission
 from emulator.harness.sitl_boot import SitlFault
 from emulator.harness.summary import MissionSummary, counters_from_log
 from emulator.ports import free_port_base
-from emulator.radio import RadioModel, RadioRelay, RelayThread
+from emulator.radio import RadioRelay, RelayThread
 from emulator.real_sitl.arducopter import ArduCopterSitl, SitlProcess, find_arducopter
 from emulator.real_sitl.px4 import Px4Install, Px4Sitl, find_px4
 from fp_flight.logging import LogReader, LogWriter
@@ -173,22 +174,6 @@ def _agent_epoch(agent: _Agent, timeout_s: float = AGENT_LOG_TIMEOUT_S) -> int |
     return None
 
 
-def _relay(mission: Mission, n: int) -> tuple[RadioRelay | None, list[tuple[str, ...]]]:
-    """The radio relay of a team and each agent's ``--listen``/``--peers`` (none for one)."""
-    if n < 2:
-        return None, [()] * n
-    r = mission.radio
-    relay = RadioRelay(range(n), RadioModel.of(r.range, r.loss, r.latency, r.bandwidth,
-                                               seed=mission.seed))
-    base = free_port_base(n)
-    extra = []
-    for i in range(n):
-        relay.set_endpoint(i, ("127.0.0.1", base + i))
-        peers = [f"{h}:{p}" for h, p in relay.peers_of(i)]
-        extra.append(("--listen", f"127.0.0.1:{base + i}", "--peers", *peers))
-    return relay, extra
-
-
 def _gps_denied_defaults(mission: Mission, out_dir: Path) -> tuple[Path, ...]:
     """``[autopilot] gps = false``: a parameter file with the agent's external-navigation
     set (GPS1_TYPE 0, VISO_TYPE 1, EK3_SRC1_* ExternalNav), loaded at boot: GPS1_TYPE and
@@ -249,7 +234,7 @@ def run_sitl(mission: Mission, out_dir: Path, sitl_path: str, speedup: float = 1
             autopilot = f"arducopter-sitl {versions[0]}"
             follow = [s.follower_url() for s in sitls]
             homes = [sitl_boot.start_geo(s) for s in setup.starts]
-        relay, extra = _relay(mission, n)
+        relay, extra = team_relay(mission, n)
         team_key = secrets.token_hex(32)
         agents = [_spawn(mission, i, s.url, f"udp://127.0.0.1:{setup.scan_port(i)}",
                          mission_file, out_dir, team_key, extra[i])

@@ -3,11 +3,11 @@ team against two real PX4 SITL instances (-i 0, -i 1). Both instances' GCS links
 UDP 14550 (PX4 ``ROMFS/px4fmu_common/init.d-posix/px4-rc.mavlink``), told apart by
 system id 1 and 2 (``init.d-posix/rcS``): the run must boot both, wait until both are
 armable, have both agents take OFFBOARD and arm, follow both drones on SIH's ground truth
-(HIL_STATE_QUATERNION: on the ground it is exactly the start height, where EKF2's
-estimate is 0.1-0.7 m off), name px4-sitl in its summary and leave no child process
+(HIL_STATE_QUATERNION; tests/test_followed_px4_truth.py checks the follower takes it over
+the estimate), name px4-sitl in its summary and leave no child process
 behind. A short time limit: this checks the harness, not the flight. That the vehicles
 rise is not asserted: measured against SIH's truth, take-offs in OFFBOARD often stay on
-the ground for 15-60 s while EKF2's height climbs (session 7 note, issue 12); the
+the ground for 15-60 s while EKF2's height climbs (issue 12; px4_takeoff_height.md); the
 follower on the estimate used to hide it. Skipped with the finder's reason when PX4 is
 absent."""
 
@@ -61,9 +61,8 @@ def test_px4_team_of_two_flies(tmp_path: Path) -> None:
     for i in (0, 1):
         poses = [m.json() for m in reader.messages({topics.truth_pose(i)})]
         assert len(poses) >= 5, f"uav{i} not followed"
-        # SIH's truth on the ground: the start height within 0.03 m (a suite run read
-        # 0.026 m); EKF2's estimate there is 0.19-0.55 m off (px4_takeoff_height.md)
-        assert abs(poses[0]["pose"]["position"]["z"]) < 0.05, poses[0]
+        # (where the follower puts the truth's 0 m is not asserted: the first pose read
+        # +0.026 m in one run, -0.113 m in another, its height reference being PX4's home)
         agent = LogReader(out / f"ci_small-uav{i}.mcap")
         events = [m.json()["message"] for m in agent.messages({topics.uav(i, "events")})]
         assert any(e.endswith("-> OFFBOARD") for e in events), events
