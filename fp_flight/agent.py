@@ -116,7 +116,7 @@ class Agent(ScanHealth):
         self.start_position = np.array([start.x, start.y, start.z], dtype=float)
         lo, hi = (np.asarray(b, dtype=float) for b in mission.world.bounds())
         self.bounds = (lo, hi)
-        (z_lo, z_hi), m = mission.limits.altitude, mission.map
+        z_lo, z_hi = mission.limits.altitude
         self.flight_band = (np.array([lo[0], lo[1], z_lo]), np.array([hi[0], hi[1], z_hi]))
         self.visited = np.zeros((0, 3))
         self.clearance = mission.team.drone_radius + mission.limits.safety_margin
@@ -127,10 +127,7 @@ class Agent(ScanHealth):
         self.T_body_sensor = mount_transform(math.radians(mission.sensor.mount_pitch))
         self.map = VoxelMap(voxel=mission.map.voxel, bounds=(lo, hi), source_id=drone_id)
         self.frontiers = FrontierTracker(self.map, (lo, hi))
-        odometry = OdometryConfig(
-            max_range=mission.sensor.range, min_range=mission.sensor.min_range,
-            voxel_size=m.icp_voxel, scan_period_s=1.0 / mission.sensor.rate,
-            max_points_per_voxel=m.icp_points_per_voxel, dense_source=m.icp_dense_source)
+        odometry = OdometryConfig.of_mission(mission)
         self.autopilot_poses: PoseHistory | None = None
         if mission.map.odometry == "autopilot":
             self.autopilot_poses = pose_history()

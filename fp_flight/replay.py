@@ -159,10 +159,8 @@ def replay(recording: Path, topic: str, mission: Mission, mission_text: str, out
     clearance = mission.team.drone_radius + mission.limits.safety_margin
     vmap = VoxelMap(voxel=mission.map.voxel, bounds=(lo, hi), source_id=0)
     frontiers = FrontierTracker(vmap, (lo, hi))
-    odometry = LidarOdometry(OdometryConfig(
-        max_range=mission.sensor.range, min_range=mission.sensor.min_range,
-        voxel_size=mission.map.icp_voxel, scan_period_s=period),
-        _initial_pose(mission, recording, imu_topic, stats))
+    odometry = LidarOdometry(OdometryConfig.of_mission(mission),
+                             _initial_pose(mission, recording, imu_topic, stats))
     planning = PlanningRound(mission, 0, clearance, band)
     out.mkdir(parents=True, exist_ok=True)
     clock = ManualClock()

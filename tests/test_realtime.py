@@ -113,6 +113,12 @@ def test_lidar_service_streams_sweeps_and_installs_collisions(world) -> None:
     assert vehicles[0]._collision(trunk) and not vehicles[0]._collision(o)
 
 
+def _run_realtime(mission: Path, out: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "emulator.cli", "run", str(mission), "--realtime", "--quiet",
+         "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=140)
+
+
 @pytest.mark.timeout(150)
 def test_run_realtime_completes_and_writes_summary_and_logs(tmp_path: Path) -> None:
     mission = tmp_path / "rt.toml"
@@ -129,9 +135,7 @@ coverage = 0.85
 time_limit = 60.0
 """)
     out = tmp_path / "out"
-    res = subprocess.run(
-        [sys.executable, "-m", "emulator.cli", "run", str(mission), "--realtime", "--quiet",
-         "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=140)
+    res = _run_realtime(mission, out)
     assert res.returncode == 0, res.stdout + res.stderr
     assert "SUCCESS" in res.stdout
     s = json.loads((out / "rt.summary.json").read_text())
@@ -296,9 +300,7 @@ coverage = 0.99
 time_limit = 12.0
 """)
     out = tmp_path / "out"
-    subprocess.run(
-        [sys.executable, "-m", "emulator.cli", "run", str(mission), "--realtime", "--quiet",
-         "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=140)
+    _run_realtime(mission, out)
     for i, peer in ((0, 1), (1, 0)):
         log = LogReader(out / f"rt2-uav{i}.mcap")
         events = [m.json()["message"] for m in log.messages({f"/uav{i}/events"})]

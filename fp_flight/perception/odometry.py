@@ -40,12 +40,16 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from kiss_icp.config import KISSConfig
 from kiss_icp.kiss_icp import KissICP
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
+
+if TYPE_CHECKING:
+    from fp_flight.mission import Mission
 
 from fp_flight.geometry import checked_pose
 from fp_flight.perception.filters import FilterCounts, filter_scan
@@ -113,6 +117,14 @@ class OdometryConfig:
             raise ValueError("OdometryConfig needs 0 <= min_range < max_range")
         if self.voxel_size <= 0 or self.scan_period_s <= 0:
             raise ValueError("OdometryConfig voxel_size and scan_period_s must be positive")
+
+    @classmethod
+    def of_mission(cls, mission: Mission) -> OdometryConfig:
+        """The settings a mission gives: its sensor's range and rate, its ``map.icp_*``."""
+        m = mission.map
+        return cls(max_range=mission.sensor.range, min_range=mission.sensor.min_range,
+                   voxel_size=m.icp_voxel, scan_period_s=1.0 / mission.sensor.rate,
+                   max_points_per_voxel=m.icp_points_per_voxel, dense_source=m.icp_dense_source)
 
     def mid_sweep_ns(self, stamp_ns: int) -> int:
         """The time (ns) a scan's pose refers to: the middle of the sweep that started at
