@@ -218,6 +218,9 @@ class MapConfig(_Section):
     icp_voxel: float = Field(0.5, ge=0.02, le=5, description="KISS-ICP voxel, m")
     icp_points_per_voxel: int = Field(
         10, ge=1, le=100, description="KISS-ICP local map points kept per voxel")
+    icp_convergence: float = Field(
+        1e-3, gt=0, le=0.1, description="KISS-ICP convergence criterion (norm of the last "
+        "step: m and rad); larger is cheaper and, along a hall's walls, drifts")
     icp_dense_source: bool = Field(
         True, description="KISS-ICP registers the scan downsampled at icp_voxel / 2 (thin "
         "trunks keep points) instead of its own 1.5 x icp_voxel source, ~3x cheaper")

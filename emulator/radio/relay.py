@@ -165,11 +165,13 @@ class RadioRelay:
 
 class RelayThread:
     """Steps a relay in real time: waits on its sockets (at most ``period_s``, or until the
-    next delivery is due) and calls ``step(clock.now_ns(), positions())``. ``clock``: any
-    object with ``now_ns()`` (e.g. ``emulator.clock.ScaledWallClock``)."""
+    next delivery is due) and, when a datagram arrived or one is due, calls
+    ``step(clock.now_ns(), positions())``. ``clock``: any object with ``now_ns()`` (e.g.
+    ``emulator.clock.ScaledWallClock``). (Stepping every 2 ms whether or not anything
+    happened kept 0.14 of a core busy in a real-time hall_pair run, py-spy.)"""
 
     def __init__(self, relay: RadioRelay, clock: Any, positions: Callable[[], Positions],
-                 period_s: float = 0.002) -> None:
+                 period_s: float = 0.05) -> None:
         self.relay = relay
         self.clock = clock
         self.positions = positions
@@ -201,7 +203,10 @@ class RelayThread:
                 if due is not None:
                     speed = getattr(self.clock, "speedup", 1.0)
                     wait = min(wait, max(0.0, (due - self.clock.now_ns()) / NS_PER_S / speed))
-                select.select(socks, [], [], wait)
-                self.relay.step(self.clock.now_ns(), self.positions())
+                readable, _, _ = select.select(socks, [], [], wait)
+                now = self.clock.now_ns()
+                due = self.relay.next_due_ns()
+                if readable or (due is not None and due <= now):
+                    self.relay.step(now, self.positions())
         except BaseException as exc:  # surfaced to the owner through .error
             self.error = exc

@@ -69,9 +69,11 @@ class OdometryConfig:
     (about 3x faster than KISS-ICP's defaults at the same accuracy; 5 points per voxel is
     1.35x cheaper again and as accurate in the hall; a voxel above 0.5 m is 2.5x cheaper
     but slides along a hall's walls: 0.7 m drifts 0.7 m, 0.8-1.0 m 5.5-7.4 m in 8 s straight
-    along it, against 0.05 m at 0.5 m; 1e-2 is 2-4x cheaper
-    again but stops short along a hall's walls, the degenerate direction: 1.8 m of drift
-    in 8 s straight along it, ``tests/perception/test_axis_limit.py``); ``scan_period_s`` the
+    along it, against 0.05 m at 0.5 m; a convergence criterion of 5e-3 is 4x cheaper in the
+    hall at about the same accuracy, 1e-2 5x but stops short along a hall's walls, the
+    degenerate direction: 1.8 m of drift in 8 s straight along it,
+    ``tests/perception/test_axis_limit.py``; a mission sets it as ``map.icp_convergence``);
+    ``scan_period_s`` the
     sweep duration; ``max_speed`` m/s and ``max_turn_rate`` rad/s beyond which a registered
     motion is a divergence; ``min_points`` valid points needed to register;
     ``max_threads`` KISS-ICP threads (1 = one core); ``horizontal_thinning`` m, the spacing
@@ -124,7 +126,8 @@ class OdometryConfig:
         m = mission.map
         return cls(max_range=mission.sensor.range, min_range=mission.sensor.min_range,
                    voxel_size=m.icp_voxel, scan_period_s=1.0 / mission.sensor.rate,
-                   max_points_per_voxel=m.icp_points_per_voxel, dense_source=m.icp_dense_source)
+                   max_points_per_voxel=m.icp_points_per_voxel, dense_source=m.icp_dense_source,
+                   convergence_criterion=m.icp_convergence)
 
     def mid_sweep_ns(self, stamp_ns: int) -> int:
         """The time (ns) a scan's pose refers to: the middle of the sweep that started at

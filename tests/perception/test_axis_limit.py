@@ -9,6 +9,7 @@ paper's 10 m in x through the box, not through the sensor.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -68,8 +69,8 @@ def _drift_along_the_hall(max_range: float, seconds: float) -> float:
         return T
 
     bs = lidar.body_from_sensor
-    odo = LidarOdometry(OdometryConfig(max_range=max_range, max_threads=1),
-                        sensor_pose_from_body(body(0.05), bs))
+    cfg = dataclasses.replace(OdometryConfig.of_mission(mission), max_range=max_range)
+    odo = LidarOdometry(cfg, sensor_pose_from_body(body(0.05), bs))
     for k in range(int(seconds / 0.1)):
         t = k * 0.1
         pts, times = lidar.scan(lidar.sensor_pose(body(t)), lidar.sensor_pose(body(t + 0.1)))
@@ -81,6 +82,7 @@ def _drift_along_the_hall(max_range: float, seconds: float) -> float:
 def test_hall_odometry_needs_the_full_range() -> None:
     mission = load_mission(ROOT / "missions" / "hall_pair.toml")
     assert mission.sensor.range >= 30 and mission.map.axis_range[0] == 10.0
-    # measured: 0.04-0.06 m with 40 m; 10 m drifts 1.9 m in 8 s, 5.7 m in 12 s
+    # measured (the mission's KISS-ICP settings): 0.04-0.10 m with 40 m; 10 m drifts 1.9 m
+    # in 8 s, 5.7 m in 12 s
     assert _drift_along_the_hall(mission.sensor.range, 8.0) < 0.3
     assert _drift_along_the_hall(10.0, 8.0) > 1.0  # the crashes' cause
