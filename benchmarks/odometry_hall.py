@@ -8,7 +8,7 @@ ceiling. This flies one scripted path through the turned hall (from rest at 1 m/
 tilted by its acceleration as the emulator's multirotor) and registers the same scans
 with each candidate configuration, one core.
 
-Columns: median thread-CPU ms per scan (KISS-ICP calls plus our filter and fit check),
+Columns: median, p95 and max thread-CPU ms per scan (KISS-ICP calls plus our filter and fit check),
 source points registered per scan (median), the largest and the final position error
 against the true path (m), scans rejected.
 
@@ -100,6 +100,8 @@ CONFIGS = {
     "conv_5e-3": {"convergence_criterion": 5e-3},
     "conv_1e-2_ppv_5": {"convergence_criterion": 1e-2, "max_points_per_voxel": 5},
     "conv_3e-2": {"convergence_criterion": 3e-2},
+    "conv_5e-3_iters_50": {"convergence_criterion": 5e-3, "max_num_iterations": 50},
+    "conv_5e-3_iters_25": {"convergence_criterion": 5e-3, "max_num_iterations": 25},
     "voxel_1.0_ppv_5": {"voxel_size": 1.0, "max_points_per_voxel": 5},
 }
 
@@ -116,7 +118,10 @@ def run(name: str, scans: list[Scan], truth: np.ndarray, bs: np.ndarray, base: O
         pts.append(res.n_points)
         est = body_pose_from_sensor(res.pose_world, bs)[:3, 3]
         err.append(float(np.linalg.norm(est - T[:3, 3])))
-    return {"config": name, "cpu_ms": statistics.median(cpu), "points": statistics.median(pts),
+    cpu_sorted = sorted(cpu)
+    return {"config": name, "cpu_ms": statistics.median(cpu),
+            "cpu_p95": cpu_sorted[int(0.95 * (len(cpu) - 1))], "cpu_max": cpu_sorted[-1],
+            "points": statistics.median(pts),
             "err_max": max(err), "err_end": err[-1], "rejected": odo.n_rejected}
 
 
@@ -147,11 +152,13 @@ def main() -> None:
     args = ap.parse_args()
     scans, truth, base, lidar = hall_scans(args.seconds)
     print(f"{len(scans)} scans, {statistics.median(len(s.points) for s in scans)} points each")
-    print("| config | CPU ms/scan | source points | max error m | final error m | rejected |")
+    print("| config | CPU ms/scan median / p95 / max | source points | max error m "
+          "| final error m | rejected |")
     print("|---|---|---|---|---|---|")
     for name in args.configs.split(","):
         r = run(name, scans, truth, lidar.body_from_sensor, base, body_path(np.zeros(1))[0])
-        print(f"| {r['config']} | {r['cpu_ms']:.1f} | {r['points']:.0f} | {r['err_max']:.3f} "
+        print(f"| {r['config']} | {r['cpu_ms']:.1f} / {r['cpu_p95']:.0f} / {r['cpu_max']:.0f} "
+              f"| {r['points']:.0f} | {r['err_max']:.3f} "
               f"| {r['err_end']:.3f} | {r['rejected']} |", flush=True)
 
 

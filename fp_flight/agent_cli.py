@@ -34,6 +34,7 @@ from fp_flight.vehicle import Phase, VehicleState, open_transport
 
 if TYPE_CHECKING:
     from fp_flight.agent import Agent
+    from fp_flight.agent_status import AgentStatus
 
 COMMS_PORT_BASE = 7600
 """Drone I listens for its peers on UDP 7600+I unless ``--listen`` says otherwise."""
@@ -74,6 +75,23 @@ class LoopTiming:
         return (f"control loop: {len(g) + 1} ticks at {1.0 / self.period:g} Hz, gaps median "
                 f"{g[len(g) // 2] * 1e3:.0f} / p99 {p99 * 1e3:.0f} / max {g[-1] * 1e3:.0f} ms, "
                 f"{self.late} late (> {2e3 * self.period:.0f} ms)")
+
+
+def registration_summary(status: AgentStatus) -> str:
+    """``registration: N scans, wall ms median/p95/max (KISS-ICP ...), pose age ms ...``:
+    how long a registration took (and of that, KISS-ICP's own calls) and how old a sweep was
+    (from its start) when its pose was known: what a GPS-denied autopilot's estimator gets."""
+    if not status.icp_ms:
+        return f"registration: {len(status.registration_ms)} scans, none accepted"
+
+    def stats(values: list[float]) -> str:
+        v = sorted(values)
+        return (f"median {v[len(v) // 2]:.0f} / p95 {v[min(len(v) - 1, int(0.95 * len(v)))]:.0f}"
+                f" / max {v[-1]:.0f}")
+
+    return (f"registration: {len(status.registration_ms)} scans, wall ms "
+            f"{stats(status.registration_ms)} (accepted scans' KISS-ICP {stats(status.icp_ms)}, "
+            f"its CPU {stats(status.icp_cpu_ms)}), pose age ms {stats(status.scan_age_ms)}")
 
 
 def vehicle_left(state: VehicleState, ground_z: float, flew: bool) -> str:
@@ -259,6 +277,8 @@ def fly(args: argparse.Namespace) -> int:
             end.crash = f"{type(err).__name__}: {err}"
             log.text(clock.now_ns(), "error", "fly", traceback.format_exc(), drone=args.id)
         log.text(clock.now_ns(), "warning" if ticks.late else "info", "fly", ticks.summary(),
+                 drone=args.id)
+        log.text(clock.now_ns(), "info", "fly", registration_summary(agent.status),
                  drone=args.id)
         line = f"fp-flight fly: {end.summary()}"
         log.text(clock.now_ns(), "error" if end.crash else "info", "fly", line, drone=args.id)

@@ -15,6 +15,7 @@ the map frame.
 from __future__ import annotations
 
 import math
+import time
 import traceback
 
 import numpy as np
@@ -34,7 +35,13 @@ class ScanHealth:
         autopilot at once, a valid scan for the watchdog."""
         self.status.scans += 1
         reseeded = self._reseed_maybe()
+        t0 = time.perf_counter()
         res = self.odometry.register(scan)
+        self.status.registration_ms.append((time.perf_counter() - t0) * 1e3)
+        if res.ok:
+            self.status.icp_ms.append(res.icp_ms)
+            self.status.icp_cpu_ms.append(res.icp_cpu_ms)
+        self.status.scan_age_ms.append((self.clock.now_ns() - scan.stamp_ns) / 1e6)
         if self.external_nav is not None:  # GPS-denied: the pose goes to the autopilot
             self.external_nav.scan_done(res, body_pose_from_sensor(
                 res.pose_world, self.T_body_sensor), self.odometry)

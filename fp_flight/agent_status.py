@@ -32,6 +32,10 @@ class AgentStatus:
     plans: int = 0
     plan_latency_ms: list[float] = field(default_factory=list)
     fp_latency_ms: list[float] = field(default_factory=list)
+    registration_ms: list[float] = field(default_factory=list)  # wall ms of each register
+    icp_ms: list[float] = field(default_factory=list)  # of which in KISS-ICP's calls
+    icp_cpu_ms: list[float] = field(default_factory=list)  # their thread CPU time
+    scan_age_ms: list[float] = field(default_factory=list)  # sweep start -> its pose, ms
     max_speed_cmd: float = 0.0
     max_accel_cmd: float = 0.0
     path_length: float = 0.0

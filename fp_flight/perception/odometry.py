@@ -162,7 +162,8 @@ class OdometryResult:
     then beyond-range points, which carve free space up to max range); empty when not ok.
     ``n_points`` points registered; ``ms`` wall time of :meth:`LidarOdometry.register`,
     ``icp_ms`` of the KISS-ICP calls alone (deskew, voxelise, align, local map update; not
-    filtering, ground thinning or the fit check); ``counts`` the input filter's tally.
+    filtering, ground thinning or the fit check), ``icp_cpu_ms`` their thread CPU time (far
+    below ``icp_ms``: the core was busy elsewhere); ``counts`` the input filter's tally.
     """
 
     pose_world: np.ndarray
@@ -174,6 +175,7 @@ class OdometryResult:
     points_world: np.ndarray = field(repr=False)
     counts: FilterCounts | None = None
     icp_ms: float = 0.0
+    icp_cpu_ms: float = 0.0
 
     @property
     def origin_world(self) -> np.ndarray:
@@ -290,6 +292,7 @@ class LidarOdometry:
             points_world=points_world,
             counts=counts,
             icp_ms=icp_ms,
+            icp_cpu_ms=self.last_icp_cpu_ms,
         )
 
     def _predict(self, stamp: int) -> np.ndarray:
