@@ -101,6 +101,10 @@ CONFIGS = {
     "conv_1e-2_ppv_5": {"convergence_criterion": 1e-2, "max_points_per_voxel": 5},
     "conv_3e-2": {"convergence_criterion": 3e-2},
     "conv_5e-3_iters_50": {"convergence_criterion": 5e-3, "max_num_iterations": 50},
+    "conv_5e-3_sparse": {"convergence_criterion": 5e-3, "dense_source": False},
+    "conv_5e-3_ppv_5": {"convergence_criterion": 5e-3, "max_points_per_voxel": 5},
+    "conv_5e-3_fixed_0.3": {"convergence_criterion": 5e-3, "fixed_threshold": 0.3},
+    "conv_5e-3_fixed_0.2": {"convergence_criterion": 5e-3, "fixed_threshold": 0.2},
     "conv_5e-3_iters_25": {"convergence_criterion": 5e-3, "max_num_iterations": 25},
     "voxel_1.0_ppv_5": {"voxel_size": 1.0, "max_points_per_voxel": 5},
 }
