@@ -38,6 +38,9 @@ if TYPE_CHECKING:
 
 COMMS_PORT_BASE = 7600
 """Drone I listens for its peers on UDP 7600+I unless ``--listen`` says otherwise."""
+ALERT_BEFORE_TAKEOVER_S = 3.0
+"""An autopilot warning this close (s) before it left our control is named in the exit line
+(PX4's "Failsafe: position estimate lost, land" before AUTO.LAND was reported as a pilot)."""
 LINK_LOST_GIVE_UP_S = 30.0
 """Once asked to end, how long (s) a lost autopilot link may keep ``fly`` waiting to land."""
 
@@ -130,6 +133,8 @@ class FlyEnding:
         """The exception that ended the loop, if one did."""
         self.pilot_mode: str | None = None
         """The mode a pilot (or the autopilot itself) took the vehicle into."""
+        self.pilot_alert: tuple[float, str] | None = None
+        """(s before, text) of the autopilot's alert just before it left our control."""
         self.flew = False
         self._lost_since: int | None = None
 
@@ -139,9 +144,10 @@ class FlyEnding:
         st, phase, now = link.state, link.phase, self.clock.now_ns()
         self.flew = self.flew or not st.landed
         if phase == Phase.PILOT:
-            self.pilot_mode = self.pilot_mode or st.mode
+            if self.pilot_mode is None:
+                self.pilot_mode, self.pilot_alert = st.mode, self._recent_alert()
         elif phase in (Phase.TAKEOFF, Phase.READY):
-            self.pilot_mode = None  # handed back
+            self.pilot_mode = self.pilot_alert = None  # handed back
         self._lost_since = (self._lost_since or now) if phase == Phase.LINK_LOST else None
         if self.cause is None:
             self.cause = self._reason_to_end(signal_name, now)
@@ -155,6 +161,16 @@ class FlyEnding:
             assert self._lost_since is not None
             return now - self._lost_since > LINK_LOST_GIVE_UP_S * NS_PER_S
         return False
+
+    def _recent_alert(self) -> tuple[float, str] | None:
+        """The autopilot's last warning-or-worse STATUSTEXT if it came within
+        ``ALERT_BEFORE_TAKEOVER_S`` (a failsafe announces itself, then switches modes)."""
+        telemetry = self.agent.link.telemetry
+        alert = telemetry.last_alert
+        if alert is None:
+            return None
+        ago = (telemetry.channel.clock.now_ns() - alert[0]) / NS_PER_S
+        return (ago, alert[1]) if ago <= ALERT_BEFORE_TAKEOVER_S else None
 
     def _reason_to_end(self, signal_name: str | None, now: int) -> str | None:
         st = self.agent.link.state
@@ -185,6 +201,10 @@ class FlyEnding:
                 why = "the vehicle disarmed in flight"
                 if self.cause is not None:
                     why = f"{self.cause} after {why}"
+            elif self.cause is None and self.pilot_alert is not None:
+                ago, text = self.pilot_alert
+                why = (f"pilot or autopilot failsafe took control ({mode}, {ago:.1f} s after "
+                       f"the autopilot's \"{text}\")")
             elif self.cause is None:
                 why = f"pilot took control ({mode})"
             else:

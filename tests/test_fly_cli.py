@@ -356,6 +356,7 @@ class _Link:
                                   error=error)
         self.flight = SimpleNamespace(ground_z=0.0)
         self.flavor_control_mode = "OFFBOARD"
+        self.telemetry = SimpleNamespace(last_alert=None, channel=SimpleNamespace(clock=None))
 
     @property
     def phase(self) -> Phase:
@@ -381,6 +382,27 @@ def test_fly_ending_pilot_landed_and_disarmed() -> None:
     assert end.tick(None) and not finished  # the pilot stays in charge
     assert end.summary() == ("pilot took control (POSCTL); vehicle left disarmed, on the "
                              "ground, in POSCTL")
+
+
+def test_fly_ending_names_the_autopilot_failsafe_that_took_control() -> None:
+    clock = ManualClock()
+    link = _Link("READY", "OFFBOARD", True, 1.5)
+    link.telemetry.channel.clock = clock
+    end, _ = _ending(link, clock)
+    assert not end.tick(None)
+    clock.set(10 * NS_PER_S)
+    link.telemetry.last_alert = (9_700_000_000, "Failsafe: position estimate lost, land")
+    link.state.phase, link.state.mode = Phase.PILOT, "AUTO.LAND"
+    assert not end.tick(None)
+    link.state.position[2], link.state.landed, link.state.armed = 0.0, True, False
+    assert end.tick(None)
+    assert end.summary().startswith(
+        'pilot or autopilot failsafe took control (AUTO.LAND, 0.3 s after the autopilot\'s '
+        '"Failsafe: position estimate lost, land"); vehicle left disarmed'), end.summary()
+    link.telemetry.last_alert = (0, "an old warning")  # 10 s before: a pilot's doing
+    end, _ = _ending(link, clock)
+    end.tick(None)
+    assert end.summary().startswith("pilot took control (AUTO.LAND)"), end.summary()
 
 
 def test_fly_ending_link_lost_while_landing_gives_up() -> None:

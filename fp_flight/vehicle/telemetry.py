@@ -38,6 +38,8 @@ class Telemetry:
         """Whether the autopilot was ever seen in the flavour's control mode."""
         self.landed_state = mav.MAV_LANDED_STATE_UNDEFINED
         self.rates_requested = False
+        self.last_alert: tuple[int, str] | None = None
+        """(link clock ns, text) of the last STATUSTEXT of severity WARNING or worse."""
         self.handlers: dict[str, Handler] = {
             "HEARTBEAT": self._on_heartbeat,
             "LOCAL_POSITION_NED": self._on_local_position_ned,
@@ -99,5 +101,8 @@ class Telemetry:
 
     def _on_statustext(self, msg: Any, now: int) -> None:
         text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
+        text = text.rstrip(chr(0))
         level = "error" if msg.severity <= mav.MAV_SEVERITY_ERROR else "info"
-        self.channel.event(level, f"autopilot: {text.rstrip(chr(0))}")
+        if msg.severity <= mav.MAV_SEVERITY_WARNING:
+            self.last_alert = (now, text)
+        self.channel.event(level, f"autopilot: {text}")
