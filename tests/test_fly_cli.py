@@ -21,7 +21,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from fp_flight.agent_cli import LINK_LOST_GIVE_UP_S, FlyEnding, vehicle_left
+from fp_flight.agent_cli import (
+    LINK_LOST_GIVE_UP_S,
+    FlyEnding,
+    registration_summary,
+    vehicle_left,
+)
+from fp_flight.agent_status import AgentStatus
 from fp_flight.clock import NS_PER_S, ManualClock
 from fp_flight.errors import BadInput
 from fp_flight.logging import LogReader
@@ -447,3 +453,16 @@ def test_fly_ending_names_the_scan_watchdog() -> None:
 def test_vehicle_left_no_autopilot() -> None:
     st = VehicleState(position=np.zeros(3), velocity=np.zeros(3), yaw_deg=0.0)
     assert vehicle_left(st, 0.0, flew=False) == "no autopilot heard; nothing flown"
+
+
+def test_registration_summary_reports_wall_cpu_and_pose_age() -> None:
+    st = AgentStatus()
+    assert registration_summary(st) == "registration: 0 scans, none accepted"
+    st.registration_ms = [float(v) for v in range(1, 101)]
+    st.icp_ms = [float(v) for v in range(1, 101)]
+    st.icp_cpu_ms = [v / 2 for v in st.icp_ms]
+    st.scan_age_ms = [v + 100 for v in st.registration_ms]
+    assert registration_summary(st) == (
+        "registration: 100 scans, wall ms median 51 / p95 96 / max 100 (accepted scans' "
+        "KISS-ICP median 51 / p95 96 / max 100, its CPU median 26 / p95 48 / max 50), pose "
+        "age ms median 151 / p95 196 / max 200")
