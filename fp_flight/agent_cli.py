@@ -165,11 +165,10 @@ class FlyEnding:
     def _recent_alert(self) -> tuple[float, str] | None:
         """The autopilot's last warning-or-worse STATUSTEXT if it came within
         ``ALERT_BEFORE_TAKEOVER_S`` (a failsafe announces itself, then switches modes)."""
-        telemetry = self.agent.link.telemetry
-        alert = telemetry.last_alert
+        alert = self.agent.link.telemetry.last_alert  # stamped on the link's clock, ours
         if alert is None:
             return None
-        ago = (telemetry.channel.clock.now_ns() - alert[0]) / NS_PER_S
+        ago = (self.clock.now_ns() - alert[0]) / NS_PER_S
         return (ago, alert[1]) if ago <= ALERT_BEFORE_TAKEOVER_S else None
 
     def _reason_to_end(self, signal_name: str | None, now: int) -> str | None:

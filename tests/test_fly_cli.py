@@ -362,7 +362,7 @@ class _Link:
                                   error=error)
         self.flight = SimpleNamespace(ground_z=0.0)
         self.flavor_control_mode = "OFFBOARD"
-        self.telemetry = SimpleNamespace(last_alert=None, channel=SimpleNamespace(clock=None))
+        self.telemetry = SimpleNamespace(last_alert=None)
 
     @property
     def phase(self) -> Phase:
@@ -393,7 +393,6 @@ def test_fly_ending_pilot_landed_and_disarmed() -> None:
 def test_fly_ending_names_the_autopilot_failsafe_that_took_control() -> None:
     clock = ManualClock()
     link = _Link("READY", "OFFBOARD", True, 1.5)
-    link.telemetry.channel.clock = clock
     end, _ = _ending(link, clock)
     assert not end.tick(None)
     clock.set(10 * NS_PER_S)

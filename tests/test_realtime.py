@@ -113,6 +113,14 @@ def test_lidar_service_streams_sweeps_and_installs_collisions(world) -> None:
     assert vehicles[0]._collision(trunk) and not vehicles[0]._collision(o)
 
 
+def _small_forest(tmp_path: Path, name: str, sections: str) -> Path:
+    """``tmp_path/<name>.toml``: a 12 m sparse forest mission with these TOML sections."""
+    mission = tmp_path / f"{name}.toml"
+    mission.write_text(f'name = "{name}"\n[world]\nkind = "forest"\ndensity = "sparse"\n'
+                       f"size = [12.0, 12.0]\n{sections}")
+    return mission
+
+
 def _run_realtime(mission: Path, out: Path) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "emulator.cli", "run", str(mission), "--realtime", "--quiet",
@@ -121,13 +129,7 @@ def _run_realtime(mission: Path, out: Path) -> subprocess.CompletedProcess:
 
 @pytest.mark.timeout(150)
 def test_run_realtime_completes_and_writes_summary_and_logs(tmp_path: Path) -> None:
-    mission = tmp_path / "rt.toml"
-    mission.write_text("""\
-name = "rt"
-[world]
-kind = "forest"
-density = "sparse"
-size = [12.0, 12.0]
+    mission = _small_forest(tmp_path, "rt", """\
 [sensor]
 points = 4000
 [success]
@@ -282,13 +284,7 @@ def test_run_realtime_team_talks_through_the_radio_relay(tmp_path: Path) -> None
     """A real-time team's agents hear each other through the radio relay (they used to be
     started without ``--listen``/``--peers``: no peer positions, no separation keeping, no
     map sharing in any real-time team run)."""
-    mission = tmp_path / "rt2.toml"
-    mission.write_text("""\
-name = "rt2"
-[world]
-kind = "forest"
-density = "sparse"
-size = [12.0, 12.0]
+    mission = _small_forest(tmp_path, "rt2", """\
 [team]
 count = 2
 [sensor]
